@@ -1,0 +1,67 @@
+"""The ``puppet`` command.
+
+Each command group lives in its own module under ``puppet.cli`` and exposes
+``register(subparsers)``; a command's handler is stored as ``func`` and returns an
+exit code. Heavy imports happen inside the handlers, so ``puppet --help`` is fast
+and a missing optional extra only affects the commands that need it.
+
+Errors the user can cause are :class:`puppet.errors.PuppetError`: printed as one
+line, exit code 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ..errors import PuppetError
+
+# Order is the order of ``puppet --help``.
+COMMAND_MODULES = (
+    "puppet.cli.demo",
+    "puppet.cli.rig",
+    "puppet.cli.viewer",
+    "puppet.cli.devices",
+    "puppet.cli.capture",
+    "puppet.cli.bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="puppet",
+        description="Physical puppeteering of 3D characters by spatial keyframing.",
+    )
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"puppet {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        code = args.func(args)
+    except PuppetError as err:
+        print(f"puppet: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("puppet: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # `puppet dump ... | head` closes the pipe early; that is not an error.
+        sys.stderr.close()
+        return 0
+    return int(code or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,304 @@
+"""What every device is: a transport of raw chunks, a parser of them, and samples.
+
+The layer is shaped like python-can's bus: one :class:`Device` class, many
+transports and parsers behind it chosen by a spec string (see
+:func:`puppet.devices.open`). A *transport* delivers raw chunks exactly as they came
+over the wire (a HID input report, the bytes of one serial read, one depth frame),
+each stamped with the host's monotonic clock on arrival. A *parser* turns chunks into
+:class:`Sample` objects. Because device logs store chunks, a replay runs the very same
+parser as live input.
+
+Conventions
+-----------
+- Times are seconds. ``Sample.t`` is ``time.monotonic()`` at arrival for live input,
+  and seconds since the log started for replays.
+- Positions are metres in the device's own frame (tracker or camera frame); the
+  mapping (:mod:`puppet.devices.mapping`) turns them into scene coordinates.
+- Orientations are unit quaternions ``(w, x, y, z)``.
+- SpaceMouse axes are ``(tx, ty, tz, rx, ry, rz)`` in the HID frame, divided by 350
+  and clamped to ±1.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class Chunk:
+    """Raw data as it arrived: ``t`` seconds (monotonic, or log time), ``data`` bytes.
+
+    ``meta`` carries what a transport knows besides the bytes (e.g. a depth frame's
+    width, height and intrinsics); it must be JSON-serializable so logs can keep it.
+    """
+
+    t: float
+    data: bytes
+    meta: dict | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Sample:
+    """One measurement of a device, ready for the mapping.
+
+    Attributes
+    ----------
+    t : float
+        Host arrival time, seconds.
+    kind : str
+        ``"spacemouse"``, ``"tracker"`` or ``"depthcam"``.
+    device_t : float or None
+        The device's own timestamp in seconds, where it sends one.
+    axes : ndarray, shape (6,), or None
+        SpaceMouse ``tx ty tz rx ry rz``, normalized to ±1, HID frame.
+    buttons : tuple of int
+        Pressed button numbers, counting from 0.
+    position : ndarray, shape (3,), or None
+        Metres, device frame (tracker sensor, or the hand for a depth camera).
+    orientation : ndarray, shape (4,), or None
+        Unit quaternion ``w x y z``.
+    station : int or None
+        Tracker station / sensor number (1-based), or hand index for a depth camera.
+    confidence : float or None
+        0..1 where the device estimates it (depth-camera hand blobs).
+    extra : dict
+        Anything else a driver wants ``puppet dump`` to show (e.g. a second hand).
+    """
+
+    t: float
+    kind: str
+    device_t: float | None = None
+    axes: np.ndarray | None = None
+    buttons: tuple[int, ...] = ()
+    position: np.ndarray | None = None
+    orientation: np.ndarray | None = None
+    station: int | None = None
+    confidence: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        """The fields ``puppet dump`` prints, as plain JSON values."""
+        out: dict = {"t": round(float(self.t), 6)}
+        if self.device_t is not None:
+            out["device_t"] = round(float(self.device_t), 6)
+        if self.axes is not None:
+            out["axes"] = [round(float(v), 6) for v in self.axes]
+        if self.kind == "spacemouse" or self.buttons:
+            out["buttons"] = list(self.buttons)
+        if self.position is not None:
+            key = "hand" if self.kind == "depthcam" else "position"
+            out[key] = [round(float(v), 6) for v in self.position]
+        if self.orientation is not None:
+            out["orientation"] = [round(float(v), 6) for v in self.orientation]
+        if self.station is not None:
+            out["station"] = int(self.station)
+        if self.confidence is not None:
+            out["confidence"] = round(float(self.confidence), 4)
+        out.update(self.extra)
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class DeviceInfo:
+    """What ``puppet devices`` lists, and what a device log's header records."""
+
+    kind: str  # "spacemouse", "tracker", "depthcam"
+    spec: str  # the spec string that opens it, e.g. "spacemouse:/dev/hidraw3"
+    model: str = ""  # human-readable model name
+    path: str = ""  # hidraw path, serial port, camera id
+    vendor_id: int | None = None
+    product_id: int | None = None
+    protocol: str = ""  # parser name, e.g. "spacemouse-split", "fastrak-ascii"
+    note: str = ""  # e.g. "no permission: install udev/70-puppet.rules"
+
+
+class Stats:
+    """Counters a device keeps; shown by ``puppet devices --stats`` and status lines."""
+
+    __slots__ = ("chunks", "samples", "skipped", "dropped", "reconnects", "errors")
+
+    def __init__(self) -> None:
+        self.chunks = 0  # raw chunks received
+        self.samples = 0  # samples produced
+        self.skipped = 0  # malformed / unknown / garbage chunks or records skipped
+        self.dropped = 0  # records known to be lost (sequence gaps, resync losses)
+        self.reconnects = 0  # times the transport came back after a loss
+        self.errors = 0  # transport errors seen (each loss counts once)
+
+    def as_dict(self) -> dict:
+        return {name: getattr(self, name) for name in self.__slots__}
+
+
+class Transport(ABC):
+    """A source of raw chunks. Live transports wrap hidapi, pyserial or depthai."""
+
+    #: True for transports that replay a log (they end; live ones do not).
+    finite: bool = False
+
+    @abstractmethod
+    def open(self) -> None:
+        """Open the underlying device; raise :class:`DeviceError` with advice on failure."""
+
+    @abstractmethod
+    def read(self, timeout: float) -> Chunk | None:
+        """Next chunk, or None after ``timeout`` seconds without data.
+
+        Raises ``OSError`` when the device is lost (unplugged, port vanished), and
+        ``EOFError`` when a finite transport has nothing more.
+        """
+
+    def write(self, data: bytes) -> None:
+        """Send bytes to the device (set-up commands); replays ignore them."""
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+
+class Parser(ABC):
+    """Turns raw chunks into samples. Must never raise on bad data: skip and count."""
+
+    #: name stored in device-log headers as ``protocol``
+    protocol: str = ""
+
+    def __init__(self) -> None:
+        self.stats = Stats()
+
+    @abstractmethod
+    def feed(self, chunk: Chunk) -> list[Sample]:
+        """Parse one chunk; return the samples it completes (maybe none)."""
+
+
+RawListener = Callable[[Chunk], None]
+
+
+class Device:
+    """A transport plus its parser: the one interface every device has.
+
+    ``read()`` returns the next :class:`Sample`. When a live transport is lost the
+    device marks itself ``state = "lost"``, keeps retrying to reopen every
+    ``retry_interval`` seconds, and resumes with ``state = "ok"``; ``read`` returns
+    None meanwhile, so a session goes on (the handle holds). Raw chunks are passed to
+    every listener first (that is how device logs are recorded).
+    """
+
+    def __init__(
+        self,
+        info: DeviceInfo,
+        transport: Transport,
+        parser: Parser,
+        retry_interval: float = 0.5,
+    ) -> None:
+        self.info = info
+        self.transport = transport
+        self.parser = parser
+        self.retry_interval = retry_interval
+        self.state = "closed"
+        self.last_error = ""
+        self._pending: list[Sample] = []
+        self._listeners: list[RawListener] = []
+        self._next_retry = 0.0
+
+    # -- lifecycle -------------------------------------------------------------
+    @property
+    def kind(self) -> str:
+        return self.info.kind
+
+    @property
+    def stats(self) -> Stats:
+        return self.parser.stats
+
+    def open(self) -> "Device":
+        self.transport.open()
+        self.state = "ok"
+        return self
+
+    def close(self) -> None:
+        if self.state != "closed":
+            try:
+                self.transport.close()
+            finally:
+                self.state = "closed"
+
+    def __enter__(self) -> "Device":
+        if self.state == "closed":
+            self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def add_listener(self, listener: RawListener) -> None:
+        """Call ``listener(chunk)`` for every raw chunk before it is parsed."""
+        self._listeners.append(listener)
+
+    # -- reading -----------------------------------------------------------------
+    def read(self, timeout: float = 0.1) -> Sample | None:
+        """The next sample, or None if none arrived within ``timeout`` seconds.
+
+        Raises ``EOFError`` at the end of a replay.
+        """
+        if self._pending:
+            return self._pending.pop(0)
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            if self.state == "lost":
+                if not self._try_reopen():
+                    if remaining <= 0:
+                        return None
+                    time.sleep(min(remaining, 0.02))
+                    continue
+            try:
+                chunk = self.transport.read(max(remaining, 0.0))
+            except OSError as err:
+                self._lost(err)
+                continue
+            if chunk is not None:
+                self.parser.stats.chunks += 1
+                for listener in self._listeners:
+                    listener(chunk)
+                samples = self.parser.feed(chunk)
+                self.parser.stats.samples += len(samples)
+                if samples:
+                    self._pending.extend(samples[1:])
+                    return samples[0]
+            if time.monotonic() >= deadline:
+                return None
+
+    def __iter__(self) -> Iterator[Sample]:
+        """Samples until a replay ends (live devices go on until closed)."""
+        while True:
+            try:
+                sample = self.read(0.1)
+            except EOFError:
+                return
+            if sample is not None:
+                yield sample
+
+    def _lost(self, err: Exception) -> None:
+        self.state = "lost"
+        self.last_error = str(err) or type(err).__name__
+        self.parser.stats.errors += 1
+        try:
+            self.transport.close()
+        except OSError:
+            pass
+        self._next_retry = time.monotonic() + self.retry_interval
+
+    def _try_reopen(self) -> bool:
+        now = time.monotonic()
+        if now < self._next_retry:
+            return False
+        self._next_retry = now + self.retry_interval
+        try:
+            self.transport.open()
+        except Exception:  # noqa: BLE001 - any failure to reopen means "still gone"
+            return False
+        self.state = "ok"
+        self.parser.stats.reconnects += 1
+        return True

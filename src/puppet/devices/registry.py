@@ -1,0 +1,68 @@
+"""Spec strings, and the driver modules behind each device kind.
+
+A spec is ``KIND[:TARGET][?key=value&key=value]``, e.g. ``spacemouse``,
+``spacemouse:/dev/hidraw3``, ``tracker:fastrak:/dev/ttyUSB0?baud=115200&station=1``,
+``depthcam:14442C10D13EABCE00``, ``replay:devices/spacemouse/wave.jsonl?speed=0``.
+
+Each kind is served by one driver module (imported only when used, so a missing
+optional extra affects only its own kind). A driver module provides:
+
+- ``open_spec(target: str, options: dict[str, str]) -> Device`` (not yet opened);
+- ``discover() -> list[DeviceInfo]`` for ``puppet devices`` (may be empty), and
+  optionally ``status() -> str`` (e.g. "depthai not installed");
+- ``parser_for(header: dict, options: dict) -> Parser`` for replaying a device log
+  whose header says ``"device": KIND``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+from urllib.parse import parse_qsl
+
+from ..errors import DeviceError
+
+#: kind name -> driver module; later drivers add themselves here.
+DRIVERS: dict[str, str] = {
+    "spacemouse": "puppet.devices.spacemouse",
+    "tracker": "puppet.devices.trackers",
+    "depthcam": "puppet.devices.depthcam",
+    "replay": "puppet.devices.replay",
+}
+
+
+def parse_spec(spec: str) -> tuple[str, str, dict[str, str]]:
+    """Split ``KIND[:TARGET][?opts]`` into ``(kind, target, options)``."""
+    if not isinstance(spec, str) or not spec.strip():
+        raise DeviceError("empty device spec; try 'spacemouse', 'replay:LOG' or see 'puppet devices'")
+    body, _, query = spec.strip().partition("?")
+    kind, _, target = body.partition(":")
+    try:
+        options = dict(parse_qsl(query, keep_blank_values=True, strict_parsing=bool(query)))
+    except ValueError:
+        raise DeviceError(f"device spec {spec!r}: options must look like ?key=value&key=value") from None
+    return kind.lower(), target, options
+
+
+def driver(kind: str) -> ModuleType:
+    """The driver module of ``kind``; a one-line error if unknown or not installed."""
+    name = DRIVERS.get(kind)
+    if name is None:
+        known = ", ".join(sorted(DRIVERS))
+        raise DeviceError(f"unknown device kind {kind!r}; known kinds: {known}")
+    try:
+        return importlib.import_module(name)
+    except ImportError as err:
+        missing = getattr(err, "name", None) or str(err)
+        raise DeviceError(
+            f"device kind {kind!r} needs {missing}, which is not installed; "
+            f"install the matching extra, e.g. pip install 'puppet[devices]'"
+        ) from None
+
+
+def open(spec: str):  # noqa: A001 - mirrors python-can's can.Bus / serial.Serial naming
+    """Open a device from a spec string; returns an opened :class:`~puppet.devices.base.Device`."""
+    kind, target, options = parse_spec(spec)
+    device = driver(kind).open_spec(target, options)
+    device.open()
+    return device

@@ -1,0 +1,305 @@
+"""Characters as hierarchies of rigid parts, and their poses.
+
+Conventions (the whole package uses them)
+-----------------------------------------
+- Units are metres. The world is right-handed and **Y-up** (glTF's convention); a
+  character faces +Z at rest.
+- Joint ``j``'s local transform is ``[R_j | offset_j]``: rotate by ``R_j`` (a 3×3
+  rotation matrix, column vectors), then translate by the rest offset from the
+  parent. The root's transform is ``[R_0 | root]``: ``Pose.root`` is the root joint's
+  world position (``offsets[0]`` is its rest position).
+- World transforms are 4×4 homogeneous matrices, ``W_j = W_parent(j) · L_j``.
+- Arrays may carry leading batch dimensions: a :class:`Pose` holds one pose
+  (``root`` (3,), ``rotations`` (m, 3, 3)) or a batch (``root`` (N, 3),
+  ``rotations`` (N, m, 3, 3)), like SciPy's ``Rotation``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import FileFormatError
+
+PART_KINDS = ("box", "capsule", "sphere")
+
+
+@dataclass(frozen=True)
+class Part:
+    """The rigid shape drawn for a joint, in the joint's local frame.
+
+    - ``"box"``: ``size`` is the full extents (x, y, z), centred at ``center``.
+    - ``"capsule"``: a cylinder of radius ``size[0]`` and length ``size[1]`` (the
+      hemispherical caps add ``size[0]`` at each end) along the local axis ``axis``,
+      centred at ``center``.
+    - ``"sphere"``: radius ``size[0]`` at ``center``.
+    """
+
+    kind: str
+    center: tuple[float, float, float]
+    size: tuple[float, float, float]
+    axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    color: tuple[float, float, float] = (0.72, 0.74, 0.8)
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": self.kind,
+            "center": list(self.center),
+            "size": list(self.size),
+            "axis": list(self.axis),
+            "color": list(self.color),
+        }
+
+
+class Skeleton:
+    """A tree of joints with rest offsets and a part shape per joint.
+
+    Parameters
+    ----------
+    joints : sequence of str
+        Unique joint names; ``joints[0]`` is the root.
+    parents : sequence of int, shape (m,)
+        Parent index of each joint, ``-1`` for the root; parents come before children.
+    offsets : array_like, shape (m, 3)
+        Rest offset of each joint from its parent, metres (the root's is its rest
+        world position).
+    parts : sequence of Part or None, optional
+        The shape drawn for each joint (None: nothing drawn).
+    name : str
+        The character's name (built-in characters are loaded by it).
+    """
+
+    def __init__(self, joints: Sequence[str], parents, offsets, parts=None, name: str = ""):
+        joints = tuple(str(j) for j in joints)
+        parents = np.asarray(parents, dtype=np.int64).reshape(-1)
+        offsets = np.asarray(offsets, dtype=np.float64)
+        m = len(joints)
+        if m == 0:
+            raise ValueError("skeleton: needs at least one joint")
+        if parents.shape != (m,):
+            raise ValueError(f"skeleton: parents has {parents.shape[0]} entries for {m} joints")
+        if offsets.shape != (m, 3):
+            raise ValueError(f"skeleton: offsets must have shape ({m}, 3), got {offsets.shape}")
+        if len(set(joints)) != m:
+            dup = sorted({j for j in joints if joints.count(j) > 1})
+            raise ValueError(f"skeleton: duplicate joint names {dup}")
+        if parents[0] != -1 or np.any(parents[1:] < 0):
+            raise ValueError("skeleton: joint 0 must be the only root (parent -1)")
+        if np.any(parents[1:] >= np.arange(1, m)):
+            raise ValueError("skeleton: every parent must come before its child")
+        if not np.all(np.isfinite(offsets)):
+            raise ValueError("skeleton: offsets must be finite")
+        parts = list(parts) if parts is not None else [None] * m
+        if len(parts) != m:
+            raise ValueError(f"skeleton: {len(parts)} parts for {m} joints")
+        self.name = name
+        self.joints = joints
+        self.parents = parents
+        self.offsets = offsets
+        self.parts = tuple(parts)
+        self._index = {j: i for i, j in enumerate(joints)}
+        self.parents.setflags(write=False)
+        self.offsets.setflags(write=False)
+
+    # -- structure ---------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.joints)
+
+    def __repr__(self) -> str:
+        return f"Skeleton({self.name!r}, {len(self)} joints)"
+
+    def index(self, name: str) -> int:
+        """Index of joint ``name``; ``KeyError`` naming it if unknown."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"no joint named {name!r} (joints: {', '.join(self.joints)})") from None
+
+    def children(self, j: int) -> list[int]:
+        return [int(c) for c in np.nonzero(self.parents == j)[0]]
+
+    def chain(self, joint: int) -> list[int]:
+        """Indices from the root down to ``joint`` inclusive."""
+        out = [joint]
+        while self.parents[out[-1]] >= 0:
+            out.append(int(self.parents[out[-1]]))
+        return out[::-1]
+
+    # -- poses -------------------------------------------------------------------
+    def rest_pose(self) -> "Pose":
+        """Identity rotations, root at its rest position."""
+        m = len(self)
+        return Pose(self.offsets[0].copy(), np.repeat(np.eye(3)[None], m, axis=0))
+
+    def world(self, pose: "Pose") -> np.ndarray:
+        """World transforms, shape (..., m, 4, 4), of a pose or a batch of poses."""
+        from ._kernels import forward_kinematics
+
+        root = np.ascontiguousarray(pose.root, dtype=np.float64)
+        rot = np.ascontiguousarray(pose.rotations, dtype=np.float64)
+        if rot.shape[-3:] != (len(self), 3, 3):
+            raise ValueError(
+                f"pose: rotations must have shape (..., {len(self)}, 3, 3), got {rot.shape}"
+            )
+        batch = rot.shape[:-3]
+        out = forward_kinematics(
+            root.reshape(-1, 3), rot.reshape(-1, len(self), 3, 3), self.parents, self.offsets
+        )
+        return out.reshape(batch + (len(self), 4, 4))
+
+    def world_batch(self, poses: "Pose") -> np.ndarray:
+        """Batched form of :meth:`world`: (N, m, 4, 4) for N poses."""
+        return self.world(poses)
+
+    def positions(self, pose: "Pose") -> np.ndarray:
+        """World positions of the joint origins, shape (..., m, 3)."""
+        return self.world(pose)[..., :3, 3]
+
+    # -- files -------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The character file contents (``"format": "puppet-character"``)."""
+        return {
+            "format": "puppet-character",
+            "version": 1,
+            "name": self.name,
+            "joints": [
+                {
+                    "name": j,
+                    "parent": None if p < 0 else self.joints[p],
+                    "offset": [float(v) for v in o],
+                    **({"part": part.to_dict()} if part is not None else {}),
+                }
+                for j, p, o, part in zip(self.joints, self.parents, self.offsets, self.parts)
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, data, source="<character>", field: str = "") -> "Skeleton":
+        """Build from character-file contents; errors name ``source`` and the field."""
+        pre = f"{field}." if field else ""
+        if not isinstance(data, dict):
+            raise FileFormatError(source, "a character must be a JSON object", field or None)
+        if data.get("format", "puppet-character") != "puppet-character":
+            raise FileFormatError(source, f"unknown format {data.get('format')!r}", f"{pre}format")
+        if data.get("version", 1) != 1:
+            raise FileFormatError(
+                source, f"unsupported version {data.get('version')!r} (this puppet reads 1)",
+                f"{pre}version",
+            )
+        items = data.get("joints")
+        if not isinstance(items, list) or not items:
+            raise FileFormatError(source, "needs a non-empty list of joints", f"{pre}joints")
+        names, parents, offsets, parts = [], [], [], []
+        for i, item in enumerate(items):
+            where = f"{pre}joints[{i}]"
+            if not isinstance(item, dict) or not isinstance(item.get("name"), str):
+                raise FileFormatError(source, "each joint needs a string 'name'", where)
+            name = item["name"]
+            if name in names:
+                raise FileFormatError(source, f"duplicate joint name {name!r}", f"{where}.name")
+            parent = item.get("parent")
+            if parent is None:
+                if i != 0:
+                    raise FileFormatError(source, "only the first joint may have no parent", f"{where}.parent")
+                parents.append(-1)
+            elif parent in names:
+                parents.append(names.index(parent))
+            else:
+                raise FileFormatError(
+                    source, f"parent {parent!r} is not a joint listed before it", f"{where}.parent"
+                )
+            offsets.append(_vector(item.get("offset", [0, 0, 0]), 3, source, f"{where}.offset"))
+            parts.append(_part(item.get("part"), source, f"{where}.part"))
+            names.append(name)
+        if parents[0] != -1:
+            raise FileFormatError(source, "the first joint is the root and has no parent", f"{pre}joints[0].parent")
+        return cls(names, parents, np.array(offsets), parts, name=str(data.get("name", "")))
+
+
+def _vector(value, n: int, source, field: str) -> list[float]:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise FileFormatError(source, f"must be a list of {n} numbers", field) from None
+    if arr.shape != (n,):
+        raise FileFormatError(source, f"must be a list of {n} numbers, got shape {arr.shape}", field)
+    if not np.all(np.isfinite(arr)):
+        raise FileFormatError(source, "must be finite numbers", field)
+    return [float(v) for v in arr]
+
+
+def _part(value, source, field: str) -> Part | None:
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise FileFormatError(source, "must be an object", field)
+    kind = value.get("kind")
+    if kind not in PART_KINDS:
+        raise FileFormatError(source, f"kind must be one of {', '.join(PART_KINDS)}", f"{field}.kind")
+    size = _vector(value.get("size"), 3, source, f"{field}.size")
+    if min(size[:1]) <= 0:
+        raise FileFormatError(source, "sizes must be positive", f"{field}.size")
+    return Part(
+        kind=kind,
+        center=tuple(_vector(value.get("center", [0, 0, 0]), 3, source, f"{field}.center")),
+        size=tuple(size),
+        axis=tuple(_vector(value.get("axis", [0, 1, 0]), 3, source, f"{field}.axis")),
+        color=tuple(_vector(value.get("color", [0.72, 0.74, 0.8]), 3, source, f"{field}.color")),
+    )
+
+
+class Pose:
+    """A pose (or a batch of poses) of a skeleton.
+
+    Attributes
+    ----------
+    root : ndarray, shape (3,) or (N, 3)
+        World position of the root joint, metres.
+    rotations : ndarray, shape (m, 3, 3) or (N, m, 3, 3)
+        Local rotation matrix of every joint (column vectors, relative to the parent).
+    """
+
+    __slots__ = ("root", "rotations")
+
+    def __init__(self, root, rotations):
+        root = np.array(root, dtype=np.float64)
+        rotations = np.array(rotations, dtype=np.float64)
+        if root.shape[-1:] != (3,):
+            raise ValueError(f"pose: root must have shape (3,) or (N, 3), got {root.shape}")
+        if rotations.ndim < 3 or rotations.shape[-2:] != (3, 3):
+            raise ValueError(f"pose: rotations must have shape (m, 3, 3), got {rotations.shape}")
+        if rotations.shape[:-3] != root.shape[:-1]:
+            raise ValueError(
+                f"pose: batch shapes differ: root {root.shape}, rotations {rotations.shape}"
+            )
+        self.root = root
+        self.rotations = rotations
+
+    @property
+    def batched(self) -> bool:
+        return self.root.ndim > 1
+
+    def __len__(self) -> int:
+        if not self.batched:
+            raise TypeError("a single pose has no len(); poses_at() returns batches")
+        return self.root.shape[0]
+
+    def __getitem__(self, i) -> "Pose":
+        if not self.batched:
+            raise TypeError("a single pose cannot be indexed")
+        return Pose(self.root[i], self.rotations[i])
+
+    def copy(self) -> "Pose":
+        return Pose(self.root.copy(), self.rotations.copy())
+
+    def __repr__(self) -> str:
+        shape = f"batch of {len(self)}" if self.batched else f"{self.rotations.shape[0]} joints"
+        return f"Pose({shape}, root={np.array2string(self.root, precision=3)})"
+
+    def allclose(self, other: "Pose", atol: float = 1e-9) -> bool:
+        return bool(
+            np.allclose(self.root, other.root, atol=atol, rtol=0)
+            and np.allclose(self.rotations, other.rotations, atol=atol, rtol=0)
+        )
