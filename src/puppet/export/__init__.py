@@ -1,0 +1,121 @@
+"""Export a take to the formats animators use, chosen by the output file's suffix.
+
+>>> from puppet.take import Take
+>>> from puppet.export import export
+>>> export(Take.load("jump.take.jsonl"), "jump.glb", fps=60)   # doctest: +SKIP
+
+Every writer computes the poses *now*, from the take's handle trajectory and the
+rig given (default: the rig the take was recorded with, with its key changes
+replayed), so editing keys and exporting again changes the animation without
+performing again. Outputs are written atomically: a failed export never leaves a
+half-written file in place of a good one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+from ..errors import PuppetError
+
+#: suffix → (module, description). The module has ``write(frames, path, progress=None)``.
+WRITERS: dict[str, tuple[str, str]] = {
+    ".bvh": ("bvh", "BVH motion capture (Blender, Maya, MotionBuilder)"),
+    ".glb": ("gltf", "glTF 2.0 binary, meshes + animation"),
+    ".gltf": ("gltf", "glTF 2.0 JSON with the data embedded"),
+    ".csv": ("csv", "handle trajectory and per-joint values, one row per frame"),
+    ".mp4": ("video", "H.264 video rendered off-screen"),
+    ".gif": ("video", "animated GIF rendered off-screen"),
+    ".png": ("plot", "plot of the handle path, keys and joint angles"),
+}
+
+
+def known_suffixes() -> list[str]:
+    return list(WRITERS)
+
+
+def writer_for(out_path) -> str:
+    """The writer module name for ``out_path``; a clear error listing the known suffixes."""
+    suffix = Path(out_path).suffix.lower()
+    if suffix not in WRITERS:
+        known = ", ".join(f"{s} ({d})" for s, (_, d) in WRITERS.items())
+        what = f"suffix {suffix!r}" if suffix else "no suffix"
+        raise PuppetError(f"{out_path}: cannot export to {what}; known: {known}")
+    return WRITERS[suffix][0]
+
+
+def export(take, out_path, fps: float = 30, rig=None, progress: Callable[[int, int], None] | None = None,
+           **options) -> Path:
+    """Write ``take`` to ``out_path`` in the format its suffix names.
+
+    Parameters
+    ----------
+    take : puppet.take.Take
+    out_path : str or Path
+        ``.bvh``, ``.glb``, ``.gltf``, ``.csv``, ``.mp4``, ``.gif`` or ``.png``.
+    fps : float
+        Frames per second of the output (the trajectory is resampled; device gaps hold).
+    rig : puppet.Rig, optional
+        Evaluate the poses with this rig instead of the take's own.
+    progress : callable, optional
+        ``progress(done, total)`` while working (a :class:`puppet.progress.Progress`).
+    **options
+        Passed to the writer (e.g. ``width``/``height`` for video).
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    PuppetError
+        Unknown suffix (the message lists the known ones), a take with fewer than two
+        samples, an unwritable output.
+    """
+    import importlib
+
+    out_path = Path(out_path)
+    name = writer_for(out_path)
+    module = importlib.import_module(f".{name}", __name__)
+    if name == "plot":
+        take.require_samples(1, "plot")
+    else:
+        take.require_samples(2, f"export {out_path.name}")
+    if not (isinstance(fps, (int, float)) and fps > 0 and fps <= 1000):
+        raise PuppetError(f"--fps must be between 0 and 1000 frames per second, got {fps}")
+    parent = out_path.absolute().parent
+    if not parent.is_dir():
+        raise PuppetError(f"{out_path}: folder {parent} does not exist")
+    module.write(take, out_path, fps=fps, rig=rig, progress=progress, **options)
+    return out_path
+
+
+@contextlib.contextmanager
+def atomic_output(path):
+    """Yield a temporary path beside ``path`` (same suffix); on success it replaces ``path``.
+
+    On any error the temporary file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        _remove(tmp)
+        raise PuppetError(f"{path}: cannot write: {err.strerror or err}") from None
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def _remove(p: Path) -> None:
+    try:
+        p.unlink()
+    except OSError:
+        pass
