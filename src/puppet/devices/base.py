@@ -202,6 +202,8 @@ class Device:
         self._pending: list[Sample] = []
         self._listeners: list[RawListener] = []
         self._next_retry = 0.0
+        #: driver-specific fields for a device-log header (e.g. "baud", "units", "intrinsics")
+        self.header_extra: dict = {}
 
     # -- lifecycle -------------------------------------------------------------
     @property
