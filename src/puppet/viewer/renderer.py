@@ -1,0 +1,430 @@
+"""Drawing a :class:`~puppet.viewer.scene.Scene` with moderngl, on screen or off screen.
+
+:class:`Renderer` draws into whatever framebuffer is current in a given context (the
+window uses it on its screen). :class:`OffscreenRenderer` owns a headless EGL context
+and a multisampled framebuffer and returns frames as ``(H, W, 3) uint8`` arrays —
+stills, thumbnails, golden-image tests and video export all go through it.
+
+The character is one draw call: all parts are merged into one static mesh whose
+vertices carry their joint index, and the joints' world matrices are streamed in a
+small float texture each frame. Key balls and the handle are one instanced sphere.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import PuppetError
+from . import meshes
+from .camera import Camera
+from .scene import (
+    BACKGROUND,
+    DROP_LINE_COLOR,
+    GRID_LINE,
+    GROUND,
+    PATH_COLOR,
+    SHADOW_HEIGHT,
+    Scene,
+    build_scene,
+)
+
+REQUIRED_GL = 330
+LIGHT_DIR = (0.35, 0.85, 0.45)
+# The character's shadow falls from a high light slightly behind the camera's usual
+# side; the handle's and keys' shadows fall straight down (they mark ground positions).
+SHADOW_DIR = (0.25, 1.0, 0.35)
+CHARACTER_SHADE = 0.62
+HANDLE_SHADE = 0.38
+KEY_SHADE = 0.86
+
+
+def shader_source(name: str) -> str:
+    """The text of ``shaders/<name>`` shipped beside this module."""
+    return resources.files(__package__).joinpath("shaders").joinpath(name).read_text(encoding="utf-8")
+
+
+def check_version(ctx, where: str) -> None:
+    """Raise a clear :class:`PuppetError` when ``ctx`` is older than OpenGL 3.3."""
+    if ctx.version_code < REQUIRED_GL:
+        info = ctx.info
+        raise PuppetError(
+            f"{where}: OpenGL 3.3 or newer is needed, found {info.get('GL_VERSION', ctx.version_code)} "
+            f"({info.get('GL_RENDERER', 'unknown renderer')}); update the graphics driver or install Mesa"
+        )
+
+
+def _layout(prog, buffer, fmt: str, *names: str):
+    """A vertex-array entry for ``prog`` that skips attributes the shader left out.
+
+    GLSL compilers drop unused inputs (the shadow passes ignore normals and
+    colours), and moderngl refuses to bind a name the program does not have.
+    """
+    parts = fmt.split()
+    divisor = ""
+    if parts[-1].endswith(("/i", "/v", "/r")):
+        parts[-1], divisor = parts[-1][:-2], parts[-1][-2:]
+    keep_fmt, keep_names = [], []
+    for f, name in zip(parts, names):
+        if name in prog:
+            keep_fmt.append(f)
+            keep_names.append(name)
+        else:
+            count, kind = int(f[:-1] or 1), f[-1]
+            size = {"f": 4, "i": 4, "u": 4}[kind]
+            keep_fmt.append(f"{count * size}x")
+    return (buffer, " ".join(keep_fmt) + divisor, *keep_names)
+
+
+def _mat(m: np.ndarray) -> bytes:
+    """A row-major numpy matrix as the column-major float32 bytes GLSL expects."""
+    return np.ascontiguousarray(np.asarray(m, dtype=np.float64).T, dtype=np.float32).tobytes()
+
+
+class Renderer:
+    """The scene's GL programs and buffers in one moderngl context.
+
+    Parameters
+    ----------
+    ctx : moderngl.Context
+        An OpenGL ≥ 3.3 context (window or standalone).
+    """
+
+    def __init__(self, ctx):
+        import moderngl
+
+        check_version(ctx, "viewer")
+        self.ctx = ctx
+        self._mgl = moderngl
+        src = shader_source
+        self.parts_prog = ctx.program(vertex_shader=src("parts.vert"), fragment_shader=src("lit.frag"))
+        self.parts_shadow_prog = ctx.program(
+            vertex_shader=src("parts.vert"), fragment_shader=src("ground.frag")
+        )
+        self.balls_prog = ctx.program(vertex_shader=src("balls.vert"), fragment_shader=src("lit.frag"))
+        self.balls_shadow_prog = ctx.program(
+            vertex_shader=src("balls.vert"), fragment_shader=src("ground.frag")
+        )
+        self.ground_prog = ctx.program(vertex_shader=src("ground.vert"), fragment_shader=src("ground.frag"))
+        self.lines_prog = ctx.program(vertex_shader=src("lines.vert"), fragment_shader=src("lines.frag"))
+
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float32)
+        self._ground_vbo = ctx.buffer(corners.tobytes())
+        self._ground_ibo = ctx.buffer(np.array([0, 2, 1, 0, 3, 2], np.uint32).tobytes())
+        self.ground_vao = ctx.vertex_array(
+            self.ground_prog, [(self._ground_vbo, "2f", "in_corner")], self._ground_ibo
+        )
+
+        ball = meshes.sphere(1.0, segments=24, rings=12)
+        self._ball_vbo = ctx.buffer(np.hstack([ball.positions, ball.normals]).astype(np.float32).tobytes())
+        self._ball_ibo = ctx.buffer(ball.indices.tobytes())
+        self._ball_inst = ctx.buffer(reserve=64 * 7 * 4, dynamic=True)
+        self._handle_inst = ctx.buffer(reserve=7 * 4, dynamic=True)
+        self.keys_vao = self._balls_vao(self.balls_prog, self._ball_inst)
+        self.keys_shadow_vao = self._balls_vao(self.balls_shadow_prog, self._ball_inst)
+        self.handle_vao = self._balls_vao(self.balls_prog, self._handle_inst)
+        self.handle_shadow_vao = self._balls_vao(self.balls_shadow_prog, self._handle_inst)
+
+        self._lines_vbo = ctx.buffer(reserve=4096 * 6 * 4, dynamic=True)
+        self._lines_capacity = 4096
+        self.lines_vao = ctx.vertex_array(
+            self.lines_prog, [(self._lines_vbo, "3f 3f", "in_position", "in_color")]
+        )
+
+        self._skeleton = None
+        self._joint_tex = None
+        self.parts_vao = self.parts_shadow_vao = None
+
+    # -- buffers ------------------------------------------------------------------
+    def _balls_vao(self, prog, instances):
+        return self.ctx.vertex_array(
+            prog,
+            [
+                _layout(prog, self._ball_vbo, "3f 3f", "in_position", "in_normal"),
+                _layout(prog, instances, "3f 1f 3f/i", "in_center", "in_radius", "in_color"),
+            ],
+            self._ball_ibo,
+        )
+
+    def _use_skeleton(self, skeleton) -> None:
+        """Upload the merged part mesh once per character."""
+        if skeleton is self._skeleton:
+            return
+        for obj in (self.parts_vao, self.parts_shadow_vao, self._joint_tex):
+            if obj is not None:
+                obj.release()
+        sm = meshes.skeleton_mesh(skeleton)
+        ctx = self.ctx
+        if sm.mesh.triangles:
+            vbo = ctx.buffer(np.hstack([sm.mesh.positions, sm.mesh.normals, sm.colors]).astype("f4").tobytes())
+            jbo = ctx.buffer(sm.joints.astype(np.int32).tobytes())
+            ibo = ctx.buffer(sm.mesh.indices.tobytes())
+            for prog, attr in ((self.parts_prog, "parts_vao"), (self.parts_shadow_prog, "parts_shadow_vao")):
+                layout = [
+                    _layout(prog, vbo, "3f 3f 3f", "in_position", "in_normal", "in_color"),
+                    (jbo, "1i", "in_joint"),
+                ]
+                setattr(self, attr, ctx.vertex_array(prog, layout, ibo))
+        else:
+            self.parts_vao = self.parts_shadow_vao = None
+        self._joint_tex = ctx.texture((5, len(skeleton)), 4, dtype="f4")
+        self._joint_tex.filter = (self._mgl.NEAREST, self._mgl.NEAREST)
+        self._skeleton = skeleton
+
+    @staticmethod
+    def _write_instances(buffer, centers, radii, colors) -> None:
+        """Per-instance (centre, radius, colour) rows; grows the buffer when needed."""
+        data = np.hstack([centers, radii[:, None], colors]).astype(np.float32).tobytes()
+        if len(data) > buffer.size:
+            buffer.orphan(2 * len(data))
+        if data:
+            buffer.write(data)
+
+    def _write_lines(self, segments: list[tuple[np.ndarray, tuple]]) -> list[tuple[int, int]]:
+        """Pack polylines (points (k, 3), colour) into the line buffer; (first, count) each."""
+        arrays, ranges, first = [], [], 0
+        for pts, color in segments:
+            pts = np.asarray(pts, dtype=np.float32).reshape(-1, 3)
+            if len(pts) < 2:
+                continue
+            arrays.append(np.hstack([pts, np.tile(np.asarray(color, np.float32), (len(pts), 1))]))
+            ranges.append((first, len(pts)))
+            first += len(pts)
+        if not arrays:
+            return []
+        data = np.vstack(arrays)
+        if len(data) > self._lines_capacity:
+            self._lines_capacity = 2 * len(data)
+            self._lines_vbo.orphan(self._lines_capacity * 6 * 4)
+        self._lines_vbo.write(data.tobytes())
+        return ranges
+
+    # -- drawing ------------------------------------------------------------------
+    def draw(self, scene: Scene, camera: Camera, size: tuple[int, int], clear: bool = True) -> None:
+        """Draw ``scene`` seen by ``camera`` into the current framebuffer's viewport ``size`` (w, h)."""
+        ctx, mgl = self.ctx, self._mgl
+        w, h = int(size[0]), int(size[1])
+        ctx.viewport = (0, 0, w, h)
+        if clear:
+            ctx.clear(*BACKGROUND, 1.0, depth=1.0)
+        vp = _mat(camera.view_projection((w, h)))
+        eye = tuple(float(v) for v in camera.eye)
+        center = scene.worlds[0, :3, 3]
+        ground_center = (float(center[0]), 0.0, float(center[2]))
+        fade = max(6.0, 2.5 * camera.distance)
+
+        ctx.enable(mgl.DEPTH_TEST)
+        ctx.disable(mgl.CULL_FACE | mgl.BLEND)
+        ctx.depth_func = "<="
+
+        # Ground.
+        g = self.ground_prog
+        g["u_view_proj"].write(vp)
+        self._ground_uniforms(g, ground_center, fade, 1.0)
+        g["u_extent"].value = fade * 1.05
+        self.ground_vao.render()
+
+        # Shadows: opaque darker ground, no depth writes so they never hide each other's grid.
+        self._use_skeleton(scene.skeleton)
+        self._write_joints(scene)
+        ctx.depth_mask = False
+        if self.parts_shadow_vao is not None:
+            p = self.parts_shadow_prog
+            p["u_view_proj"].write(vp)
+            p["u_flatten"].value = 1
+            p["u_shadow_height"].value = SHADOW_HEIGHT
+            p["u_shadow_dir"].value = SHADOW_DIR
+            self._ground_uniforms(p, ground_center, fade, CHARACTER_SHADE)
+            self._joint_tex.use(0)
+            p["u_joints"].value = 0
+            self.parts_shadow_vao.render()
+        centers, radii, colors = scene.balls()
+        n_keys = len(centers) - (scene.handle is not None)
+        self._write_instances(self._ball_inst, centers[:n_keys], radii[:n_keys], colors[:n_keys])
+        if scene.handle is not None:
+            self._write_instances(self._handle_inst, centers[-1:], radii[-1:], colors[-1:])
+        b = self.balls_shadow_prog
+        b["u_view_proj"].write(vp)
+        b["u_flatten"].value = 1
+        self._ground_uniforms(b, ground_center, fade, KEY_SHADE)
+        if n_keys:
+            b["u_shadow_height"].value = SHADOW_HEIGHT * 1.5
+            self.keys_shadow_vao.render(instances=n_keys)
+        if scene.handle is not None:
+            # The handle's shadow is drawn last and darkest: it is a drag target.
+            b["u_shadow_height"].value = SHADOW_HEIGHT * 2
+            b["u_shade"].value = HANDLE_SHADE
+            self.handle_shadow_vao.render(instances=1)
+        ctx.depth_mask = True
+
+        # Character.
+        if self.parts_vao is not None:
+            p = self.parts_prog
+            p["u_view_proj"].write(vp)
+            p["u_flatten"].value = 0
+            p["u_eye"].value = eye
+            p["u_light_dir"].value = LIGHT_DIR
+            self._joint_tex.use(0)
+            p["u_joints"].value = 0
+            self.parts_vao.render()
+
+        # Keys and handle.
+        b = self.balls_prog
+        b["u_view_proj"].write(vp)
+        b["u_flatten"].value = 0
+        b["u_eye"].value = eye
+        b["u_light_dir"].value = LIGHT_DIR
+        if n_keys:
+            self.keys_vao.render(instances=n_keys)
+        if scene.handle is not None:
+            self.handle_vao.render(instances=1)
+
+        # Path and the handle's drop line.
+        lines = []
+        if scene.path is not None:
+            lines.append((scene.path, PATH_COLOR))
+        if scene.handle is not None and scene.handle[1] > SHADOW_HEIGHT:
+            hx, hy, hz = scene.handle
+            lines.append((np.array([[hx, SHADOW_HEIGHT * 2, hz], [hx, hy, hz]]), DROP_LINE_COLOR))
+        ranges = self._write_lines(lines)
+        if ranges:
+            self.lines_prog["u_view_proj"].write(vp)
+            for first, count in ranges:
+                self.lines_vao.render(mgl.LINE_STRIP, vertices=count, first=first)
+
+    def _ground_uniforms(self, prog, center, fade, shade) -> None:
+        prog["u_center"].value = center
+        prog["u_ground"].value = GROUND
+        prog["u_line"].value = GRID_LINE
+        prog["u_background"].value = BACKGROUND
+        prog["u_fade"].value = fade
+        prog["u_shade"].value = shade
+
+    def _write_joints(self, scene: Scene) -> None:
+        w = np.asarray(scene.worlds, dtype=np.float32)
+        texels = np.empty((len(w), 5, 4), np.float32)
+        texels[:, :4, :] = np.transpose(w, (0, 2, 1))  # the 4 columns of each matrix
+        texels[:, 4, :] = scene.joint_tints()
+        self._joint_tex.write(texels.tobytes())
+
+    def release(self) -> None:
+        self._skeleton = None
+        for obj in (self.parts_vao, self.parts_shadow_vao, self._joint_tex):
+            if obj is not None:
+                obj.release()
+
+
+class OffscreenRenderer:
+    """Headless rendering to numpy arrays through EGL (no window, no display).
+
+    Parameters
+    ----------
+    size : (int, int)
+        Default frame size (width, height), pixels.
+    samples : int
+        Multisampling (0 or 1: none). 4 gives smooth edges at about 3× the cost on
+        a CPU renderer.
+
+    Examples
+    --------
+    >>> r = OffscreenRenderer((640, 360))               # doctest: +SKIP
+    >>> image = r.render(rig, handle=(0.3, 1.2, 0.4))   # (360, 640, 3) uint8
+    """
+
+    def __init__(self, size: tuple[int, int] = (1280, 720), samples: int = 4, ctx=None):
+        import moderngl
+
+        if ctx is None:
+            try:
+                ctx = moderngl.create_standalone_context(backend="egl", require=REQUIRED_GL)
+            except ValueError as err:  # moderngl reports a too-old version this way
+                raise PuppetError(f"off-screen rendering: {err}; OpenGL 3.3 or newer is needed") from None
+            except Exception as err:
+                raise PuppetError(
+                    f"off-screen rendering: cannot create an EGL OpenGL context ({err}); "
+                    "install Mesa (Debian: libegl1 libegl-mesa0 libgl1-mesa-dri)"
+                ) from None
+        self.ctx = ctx
+        self.renderer = Renderer(ctx)
+        self.samples = max(int(samples), 0)
+        if self.samples > 1:
+            self.samples = min(self.samples, ctx.max_samples)
+        self.size = (int(size[0]), int(size[1]))
+        self._fbo_size = None
+        self.camera = Camera()
+
+    def _framebuffers(self, size) -> None:
+        if self._fbo_size == size:
+            return
+        ctx = self.ctx
+        for obj in getattr(self, "_objs", ()):
+            obj.release()
+        color = ctx.texture(size, 3)
+        depth = ctx.depth_renderbuffer(size)
+        self._resolve = ctx.framebuffer(color_attachments=[color], depth_attachment=depth)
+        self._objs = [color, depth, self._resolve]
+        if self.samples > 1:
+            mcolor = ctx.renderbuffer(size, 3, samples=self.samples)
+            mdepth = ctx.depth_renderbuffer(size, samples=self.samples)
+            self._target = ctx.framebuffer(color_attachments=[mcolor], depth_attachment=mdepth)
+            self._objs += [mcolor, mdepth, self._target]
+        else:
+            self._target = self._resolve
+        self._fbo_size = size
+
+    def render_scene(self, scene: Scene, camera: Camera | None = None, size=None) -> np.ndarray:
+        """Render a prepared scene; returns ``(H, W, 3) uint8``, top row first."""
+        size = tuple(int(v) for v in (size or self.size))
+        if size[0] < 1 or size[1] < 1 or size[0] > 16384 or size[1] > 16384:
+            raise PuppetError(f"render: size {size[0]}x{size[1]} is out of range (1..16384 pixels)")
+        with self.ctx:
+            self._framebuffers(size)
+            self._target.use()
+            self.renderer.draw(scene, camera or self.camera, size)
+            if self._target is not self._resolve:
+                self.ctx.copy_framebuffer(self._resolve, self._target)
+            data = self._resolve.read(components=3, alignment=1)
+        return np.frombuffer(data, np.uint8).reshape(size[1], size[0], 3)[::-1].copy()
+
+    def render(self, rig, handle=None, pose=None, camera: Camera | None = None, size=None, **scene_options) -> np.ndarray:
+        """Render ``rig`` with the handle at ``handle`` (3,), metres.
+
+        ``pose`` defaults to the rig's pose at the handle; ``camera`` to
+        :attr:`camera`; ``size`` (w, h) to :attr:`size`. Other keywords go to
+        :func:`~puppet.viewer.scene.build_scene` (``path``, ``selected_key``, …).
+        Returns ``(H, W, 3) uint8``.
+        """
+        scene = build_scene(rig, handle, pose, **scene_options)
+        return self.render_scene(scene, camera, size)
+
+    def release(self) -> None:
+        self.renderer.release()
+        for obj in getattr(self, "_objs", ()):
+            obj.release()
+        self._objs = []
+        self._fbo_size = None
+
+
+def save_png(image: np.ndarray, path) -> Path:
+    """Write an ``(H, W, 3) uint8`` image as PNG atomically (temp file + rename)."""
+    from PIL import Image
+
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        raise PuppetError(f"{path}: folder {path.parent} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent or ".")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            Image.fromarray(np.ascontiguousarray(image)).save(fh, format="PNG")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -1,0 +1,166 @@
+"""What the viewer draws, as plain arrays: built from the engine's public API only.
+
+A :class:`Scene` is one frame's content — the character's joint transforms, the
+handle, the keys with their influence, the recorded path and the highlights —
+independent of OpenGL, so the window, the off-screen renderer and picking all see
+exactly the same thing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..skeleton import Pose, Skeleton
+
+# Colours (RGB 0..1) and sizes (metres) shared by drawing and picking.
+HANDLE_COLOR = (1.0, 0.36, 0.68)           # the paper's pink handle
+KEY_COLOR = (0.98, 0.84, 0.12)             # yellow key balls
+KEY_DIM_COLOR = (0.62, 0.55, 0.22)         # keys with no influence
+KEY_SELECTED_COLOR = (1.0, 0.52, 0.05)
+PATH_COLOR = (0.85, 0.25, 0.62)
+DROP_LINE_COLOR = (0.45, 0.45, 0.5)
+BACKGROUND = (0.83, 0.86, 0.9)
+GROUND = (0.92, 0.92, 0.9)
+GRID_LINE = (0.62, 0.64, 0.68)
+SELECTED_TINT = (1.0, 0.6, 0.15, 0.5)
+HOVER_TINT = (1.0, 1.0, 1.0, 0.22)
+DISTORTED_TINT = (0.95, 0.1, 0.1, 0.55)
+
+HANDLE_RADIUS = 0.045
+KEY_RADIUS = 0.03
+SHADOW_HEIGHT = 0.002          # shadows sit just above the ground so they win the depth test
+
+
+@dataclass
+class Scene:
+    """One frame's content.
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+    worlds : ndarray, shape (m, 4, 4)
+        World transform of every joint.
+    handle : ndarray (3,) or None
+        The handle position (None: no handle drawn).
+    keys : ndarray, shape (n, 3)
+        Key positions.
+    key_weights : ndarray (n,) or None
+        Each key's influence on the current pose (sums to 1), for shading.
+    nearest_key, selected_key : int or None
+    selected_joint, hover_joint : int or None
+    distorted : tuple of int
+        Joints whose orthonormalization did not converge (drawn red).
+    path : ndarray (k, 3) or None
+        The recorded handle path.
+    """
+
+    skeleton: Skeleton
+    worlds: np.ndarray
+    handle: np.ndarray | None = None
+    keys: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    key_weights: np.ndarray | None = None
+    nearest_key: int | None = None
+    selected_key: int | None = None
+    selected_joint: int | None = None
+    hover_joint: int | None = None
+    distorted: tuple = ()
+    path: np.ndarray | None = None
+    show_keys: bool = True
+
+    def joint_tints(self) -> np.ndarray:
+        """Per-joint highlight (r, g, b, amount), shape (m, 4), float32."""
+        tint = np.zeros((len(self.skeleton), 4), np.float32)
+        for j in self.distorted:
+            tint[j] = DISTORTED_TINT
+        if self.hover_joint is not None:
+            tint[self.hover_joint] = HOVER_TINT
+        if self.selected_joint is not None:
+            tint[self.selected_joint] = SELECTED_TINT
+        return tint
+
+    def balls(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centres (k, 3), radii (k,) and colours (k, 3) of the key balls then the handle."""
+        keys = self.keys if self.show_keys else np.zeros((0, 3))
+        n = len(keys)
+        colors = np.tile(np.asarray(KEY_COLOR), (n, 1))
+        radii = np.full(n, KEY_RADIUS)
+        if n and self.key_weights is not None and len(self.key_weights) == n:
+            # Influence shades from dim to full yellow and swells the ball a little.
+            w = np.clip(np.abs(np.asarray(self.key_weights, dtype=np.float64)), 0, 1)
+            s = np.sqrt(w / max(w.max(), 1e-12))[:, None]
+            colors = np.asarray(KEY_DIM_COLOR) * (1 - s) + np.asarray(KEY_COLOR) * s
+            radii = KEY_RADIUS * (0.85 + 0.3 * s[:, 0])
+        if self.nearest_key is not None and self.nearest_key < n:
+            colors[self.nearest_key] = np.minimum(np.asarray(KEY_COLOR) * 1.08, 1.0)
+            radii[self.nearest_key] = KEY_RADIUS * 1.2
+        if self.selected_key is not None and self.selected_key < n:
+            colors[self.selected_key] = KEY_SELECTED_COLOR
+        centers = keys.reshape(-1, 3)
+        if self.handle is not None:
+            centers = np.vstack([centers, self.handle])
+            radii = np.append(radii, HANDLE_RADIUS)
+            colors = np.vstack([colors, HANDLE_COLOR])
+        return centers, radii, colors
+
+    def bounds_points(self) -> np.ndarray:
+        """Points that frame-all should fit: joints, keys, handle, path; shape (k, 3)."""
+        parts = [self.worlds[:, :3, 3], self.keys.reshape(-1, 3)]
+        if self.handle is not None:
+            parts.append(np.asarray(self.handle).reshape(1, 3))
+        if self.path is not None and len(self.path):
+            parts.append(np.asarray(self.path).reshape(-1, 3))
+        return np.vstack(parts)
+
+
+def current_pose(rig, handle) -> Pose:
+    """The pose the rig gives at ``handle``, or the rest pose when it has no keys."""
+    if len(rig) == 0 or handle is None:
+        return rig.skeleton.rest_pose()
+    return rig.pose_at(np.asarray(handle, dtype=np.float64))
+
+
+def build_scene(
+    rig,
+    handle=None,
+    pose: Pose | None = None,
+    *,
+    path=None,
+    selected_key: int | None = None,
+    selected_joint: int | None = None,
+    hover_joint: int | None = None,
+    show_keys: bool = True,
+) -> Scene:
+    """The scene for ``rig`` with the handle at ``handle`` (3,).
+
+    ``pose`` defaults to the rig's pose at the handle (the rest pose without keys).
+    Key influence and the nearest key come from the rig at the handle.
+    """
+    h = None if handle is None else np.asarray(handle, dtype=np.float64).reshape(3)
+    evaluated = pose is None
+    if pose is None:
+        pose = current_pose(rig, h)
+    keys = np.array([k.position for k in rig.keys], dtype=np.float64).reshape(-1, 3)
+    weights = nearest = None
+    if len(keys) and h is not None:
+        weights = np.asarray(rig.weights_at(h), dtype=np.float64)
+        nearest = rig.nearest_key(h)
+    distorted = ()
+    if evaluated and len(keys):
+        names = set(rig.unconverged)
+        distorted = tuple(i for i, j in enumerate(rig.skeleton.joints) if j in names)
+    return Scene(
+        skeleton=rig.skeleton,
+        worlds=rig.skeleton.world(pose),
+        handle=h,
+        keys=keys,
+        key_weights=weights,
+        nearest_key=nearest,
+        selected_key=selected_key,
+        selected_joint=selected_joint,
+        hover_joint=hover_joint,
+        distorted=distorted,
+        path=None if path is None or len(path) == 0 else np.asarray(path, dtype=np.float64).reshape(-1, 3),
+        show_keys=show_keys,
+    )
