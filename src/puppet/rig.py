@@ -1,0 +1,642 @@
+"""A rig: a skeleton, its spatial keys, and the settings that turn a handle into a pose.
+
+A key binds a pose to a handle position (paper §3: pressing *set* puts a yellow ball
+at the pink handle). :meth:`Rig.pose_at` interpolates the keys' root translations and
+the 9 entries of every joint's rotation matrix with the RBF of :mod:`puppet.rbf`,
+then orthonormalizes each joint (:mod:`puppet.rotation`), and, when an IK effector is
+set (paper §3.1), pulls it onto the handle starting from that pose.
+
+Rig files are versioned JSON (``"format": "puppet-rig", "version": 1``), data only.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import _kernels, rbf
+from .errors import FileFormatError
+from .rotation import METHODS, _method_code
+from .skeleton import Pose, Skeleton
+
+#: Keys closer than this (metres) are the same key: setting one replaces the other.
+SAME_KEY_DISTANCE = 1e-6
+#: How far from a rotation a key's matrix may be (|det − 1| and max |RᵀR − I|).
+ROTATION_TOLERANCE = 1e-2
+
+FORMAT = "puppet-rig"
+VERSION = 1
+
+
+@dataclass(frozen=True)
+class Key:
+    """A key pose bound to a handle position (metres)."""
+
+    position: np.ndarray  # (3,)
+    pose: Pose
+
+
+@dataclass(frozen=True)
+class IKSetting:
+    """IK is on: the origin of ``effector`` is pulled onto the handle by bending ``chain``."""
+
+    effector: str
+    chain: tuple[str, ...]
+
+
+def _pose_raw(root, rotations) -> Pose:
+    # Kernel outputs are fresh, correctly shaped float64 arrays: skip the copying checks.
+    pose = Pose.__new__(Pose)
+    pose.root = root
+    pose.rotations = rotations
+    return pose
+
+
+class Rig:
+    """Spatial keyframes of one skeleton.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    kernel : {"linear", "cubic"}
+        φ(r) = r (the paper's default) or r³ (smoother, moves more away from keys).
+    orthonormalize : {"paper", "polar", "none"}
+        See :func:`puppet.rotation.orthonormalize`.
+    smoothing : float
+        Regularization λ ≥ 0; 0 interpolates the keys exactly.
+    """
+
+    def __init__(self, skeleton: Skeleton, kernel: str = "linear", orthonormalize: str = "paper",
+                 smoothing: float = 0.0, name: str = ""):
+        if not isinstance(skeleton, Skeleton):
+            raise TypeError("Rig: skeleton must be a puppet.Skeleton")
+        self.skeleton = skeleton
+        self.name = name
+        self._kernel = "linear"
+        self._method = "paper"
+        self._smoothing = 0.0
+        self.kernel = kernel
+        self.orthonormalize = orthonormalize
+        self.smoothing = smoothing
+        self._positions = np.zeros((0, 3))
+        self._poses: list[Pose] = []
+        self._ik: IKSetting | None = None
+        self._ik_index: tuple[int, np.ndarray] | None = None
+        self._model: rbf.RBFModel | None = None
+        self._unit_model: rbf.RBFModel | None = None
+        self._unconverged: tuple[str, ...] = ()
+        self._pack = None
+        self._pack_revision = -1
+        self.revision = 0
+        self._rest = skeleton.rest_pose()
+
+    # -- settings ----------------------------------------------------------------
+    @property
+    def kernel(self) -> str:
+        return self._kernel
+
+    @kernel.setter
+    def kernel(self, value: str) -> None:
+        rbf.kernel_code(value)
+        self._kernel = value
+        self._changed()
+
+    @property
+    def orthonormalize(self) -> str:
+        return self._method
+
+    @orthonormalize.setter
+    def orthonormalize(self, value: str) -> None:
+        _method_code(value)
+        self._method = value
+        self._changed(refit=False)
+
+    @property
+    def smoothing(self) -> float:
+        return self._smoothing
+
+    @smoothing.setter
+    def smoothing(self, value: float) -> None:
+        value = float(value)
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"smoothing: must be a finite number ≥ 0, got {value!r}")
+        self._smoothing = value
+        self._changed()
+
+    @property
+    def settings(self) -> dict:
+        return {"kernel": self._kernel, "orthonormalize": self._method, "smoothing": self._smoothing}
+
+    @property
+    def character(self) -> str | None:
+        """The built-in character's name if the skeleton is one, else None."""
+        from . import characters
+
+        name = self.skeleton.name
+        if name in characters.names() and characters.load(name).to_dict() == self.skeleton.to_dict():
+            return name
+        return None
+
+    def _changed(self, refit: bool = True) -> None:
+        if refit:
+            self._model = None
+            self._unit_model = None
+        self.revision = getattr(self, "revision", 0) + 1
+
+    # -- keys ----------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    def __repr__(self) -> str:
+        return f"Rig({self.skeleton.name or 'skeleton'!r}, {len(self)} keys, kernel={self._kernel!r})"
+
+    @property
+    def keys(self) -> list[Key]:
+        return [Key(p.copy(), pose.copy()) for p, pose in zip(self._positions, self._poses)]
+
+    def set_key(self, position, pose: Pose) -> int:
+        """Bind ``pose`` to ``position``; returns the key's index.
+
+        A key already within 1e-6 m of ``position`` gets the new pose instead (so the
+        system never becomes singular).
+        """
+        x = self._check_position(position, "position")
+        pose = self._check_pose(pose, "pose")
+        i = self._find(x)
+        if i is None:
+            self._positions = np.vstack([self._positions, x[None]])
+            self._poses.append(pose)
+            i = len(self._poses) - 1
+        else:
+            self._poses[i] = pose
+        self._changed()
+        return i
+
+    def remove_key(self, i: int) -> None:
+        i = self._check_index(i)
+        self._positions = np.delete(self._positions, i, axis=0)
+        del self._poses[i]
+        self._changed()
+
+    def move_key(self, i: int, position) -> None:
+        """Move key ``i``; moving it onto another key is refused (ValueError)."""
+        i = self._check_index(i)
+        x = self._check_position(position, "position")
+        j = self._find(x)
+        if j is not None and j != i:
+            raise ValueError(f"move_key: position is within {SAME_KEY_DISTANCE} m of key {j}; remove one first")
+        self._positions = self._positions.copy()
+        self._positions[i] = x
+        self._changed()
+
+    def set_key_pose(self, i: int, pose: Pose) -> None:
+        """Replace the pose of key ``i``, keeping its position."""
+        i = self._check_index(i)
+        self._poses[i] = self._check_pose(pose, "pose")
+        self._changed()
+
+    def clear(self) -> None:
+        self._positions = np.zeros((0, 3))
+        self._poses = []
+        self._changed()
+
+    def nearest_key(self, position) -> int | None:
+        if not self._poses:
+            return None
+        x = self._check_position(position, "position")
+        return int(np.argmin(np.linalg.norm(self._positions - x, axis=1)))
+
+    def _find(self, x: np.ndarray) -> int | None:
+        if not self._poses:
+            return None
+        d = np.linalg.norm(self._positions - x, axis=1)
+        j = int(np.argmin(d))
+        return j if d[j] <= SAME_KEY_DISTANCE else None
+
+    def _check_index(self, i) -> int:
+        n = len(self._poses)
+        if not isinstance(i, (int, np.integer)) or not -n <= i < n:
+            raise IndexError(f"key index {i!r} out of range for {n} keys")
+        return int(i) % n
+
+    # -- IK (paper §3.1) -----------------------------------------------------------
+    @property
+    def ik(self) -> IKSetting | None:
+        return self._ik
+
+    def set_ik(self, effector: str | None, chain=None) -> None:
+        """Pull joint ``effector``'s origin onto the handle, bending only ``chain``.
+
+        ``chain`` lists the joint names IK may rotate (default: up from the effector to
+        the nearest branch point). ``set_ik(None)`` turns IK off.
+        """
+        if effector is None:
+            self._ik = None
+            self._ik_index = None
+            self._changed(refit=False)
+            return
+        from . import ik
+
+        sk = self.skeleton
+        if effector not in sk.joints:
+            raise ValueError(f"set_ik: effector {effector!r} is not a joint of {sk.name or 'the skeleton'}")
+        e = sk.index(effector)
+        if chain is None:
+            idx = np.asarray(ik.default_chain(sk, e), dtype=np.int64)
+        else:
+            names = list(chain)
+            for name in names:
+                if name not in sk.joints:
+                    raise ValueError(f"set_ik: chain joint {name!r} is not a joint of {sk.name or 'the skeleton'}")
+            idx = ik.validate_chain(sk, e, [sk.index(n) for n in names])
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        self._ik = IKSetting(effector, tuple(sk.joints[j] for j in idx))
+        self._ik_index = (e, idx)
+        self._changed(refit=False)
+
+    # -- evaluation ----------------------------------------------------------------------
+    def _fitted(self) -> rbf.RBFModel:
+        if self._model is None:
+            n, m = len(self._poses), len(self.skeleton)
+            values = np.empty((n, 3 + 9 * m))
+            for i, pose in enumerate(self._poses):
+                values[i, :3] = pose.root
+                values[i, 3:] = pose.rotations.reshape(-1)
+            rest = np.concatenate([self._rest.root, self._rest.rotations.reshape(-1)])
+            self._model = rbf.fit(self._positions, values, self._kernel, self._smoothing, constant=rest)
+        return self._model
+
+    def refit(self) -> None:
+        """Solve the RBF system now (it is otherwise solved on the next evaluation)."""
+        self._model = None
+        self._fitted()
+
+    @property
+    def unconverged(self) -> tuple[str, ...]:
+        """Joints whose orthonormalization did not converge at the last evaluation.
+
+        The paper's advice: the key set cannot give a natural result there; show the
+        distorted pose and fix the keys.
+        """
+        return self._unconverged
+
+    def _packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(floats, ints, ok-buffer) for the kernels, rebuilt when the rig changes."""
+        if self._pack is None or self._pack_revision != self.revision:
+            model = self._fitted()
+            sk = self.skeleton
+            m = len(sk)
+            ints = np.concatenate([
+                [model.centers.shape[0], model.dirs.shape[0], model.coef.shape[1], m, model.kernel,
+                 _method_code(self._method)],
+                sk.parents,
+            ]).astype(np.int64)
+            floats = np.concatenate([model.mu, model.centers.ravel(), model.dirs.ravel(), model.coef.ravel(),
+                                     sk.offsets.ravel()])
+            self._pack = (floats, ints, np.empty(m, dtype=np.bool_))
+            self._pack_revision = self.revision
+        return self._pack
+
+    def _report(self, bad: int, ok: np.ndarray) -> None:
+        if bad == 0:
+            self._unconverged = ()
+        else:
+            flags = ok if ok.ndim == 1 else ok.all(axis=0)
+            self._unconverged = tuple(self.skeleton.joints[j] for j in np.flatnonzero(~flags))
+
+    def pose_at(self, position) -> Pose:
+        """The pose at handle ``position`` (3,), metres."""
+        x = _vec3(position)
+        floats, ints, ok = self._packed()
+        m = len(self.skeleton)
+        buf = np.empty(3 + 9 * m)
+        root = buf[:3]
+        rot = buf[3:].reshape(m, 3, 3)
+        bad = _kernels.pose_one(x, floats, ints, root, rot, ok)
+        if bad < 0:
+            raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
+        self._report(bad, ok)
+        pose = _pose_raw(root, rot)
+        if self._ik_index is not None:
+            pose = self._solve_ik(pose, x)
+        return pose
+
+    def poses_at(self, positions) -> Pose:
+        """Batched :meth:`pose_at`: positions (N, 3) → a Pose with root (N, 3), rotations (N, m, 3, 3)."""
+        xs = self._check_positions(positions)
+        floats, ints, _ = self._packed()
+        n, m = xs.shape[0], len(self.skeleton)
+        root = np.empty((n, 3))
+        rot = np.empty((n, m, 3, 3))
+        ok = np.empty((n, m), dtype=np.bool_)
+        self._report(_kernels.poses_many(xs, floats, ints, root, rot, ok), ok)
+        pose = _pose_raw(root, rot)
+        if self._ik_index is not None:
+            from . import ik
+
+            e, chain = self._ik_index
+            pose = ik.solve_batch(self.skeleton, pose, e, chain, xs)
+        return pose
+
+    def world_at(self, position) -> np.ndarray:
+        """World transforms (m, 4, 4) of every joint at handle ``position``."""
+        if self._ik_index is not None:
+            return self.skeleton.world(self.pose_at(position))
+        x = _vec3(position)
+        floats, ints, ok = self._packed()
+        world = np.empty((len(self.skeleton), 4, 4))
+        bad = _kernels.world_one(x, floats, ints, world, ok)
+        if bad < 0:
+            raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
+        self._report(bad, ok)
+        return world
+
+    def worlds_at(self, positions, out: np.ndarray | None = None) -> np.ndarray:
+        """Batched :meth:`world_at`: (N, 3) → (N, m, 4, 4).
+
+        ``out`` (N, m, 4, 4) float64 C-contiguous, if given, is filled and returned, so
+        re-evaluating a whole take after a key edit allocates nothing.
+        """
+        xs = self._check_positions(positions)
+        n, m = xs.shape[0], len(self.skeleton)
+        if self._ik_index is not None:
+            world = self.skeleton.world(self.poses_at(xs))
+            if out is None:
+                return world
+            out[...] = world
+            return out
+        if out is None:
+            out = np.empty((n, m, 4, 4))
+        elif out.shape != (n, m, 4, 4) or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise ValueError(f"out: must be a C-contiguous float64 array of shape {(n, m, 4, 4)}")
+        floats, ints, _ = self._packed()
+        ok = np.empty((n, m), dtype=np.bool_)
+        self._report(_kernels.worlds_many(xs, floats, ints, out, ok), ok)
+        return out
+
+    def channels_at(self, positions) -> np.ndarray:
+        """Raw interpolated channels before orthonormalization, (N, 3 + 9m) (or (3 + 9m,)).
+
+        Layout: root translation, then each joint's rotation matrix row-major.
+        """
+        arr = np.asarray(positions, dtype=np.float64)
+        if arr.shape == (3,):
+            return self._fitted()(self._check_position(arr, "position"))
+        return self._fitted()(self._check_positions(arr))
+
+    def weights_at(self, position) -> np.ndarray:
+        """Each key's influence at ``position``, shape (n,), summing to 1 (may be < 0)."""
+        x = self._check_position(position, "position")
+        if self._unit_model is None:
+            model = self._fitted()
+            n = len(self._poses)
+            if n == 0:
+                return np.zeros(0)
+            if self._smoothing == 0 and n == 1:
+                return np.ones(1)
+            eye = np.eye(n)
+            self._unit_model = rbf.fit(model.centers, eye, self._kernel, self._smoothing)
+        return self._unit_model(x)
+
+    def _solve_ik(self, pose: Pose, target: np.ndarray) -> Pose:
+        from . import ik
+
+        e, chain = self._ik_index
+        return ik.solve(self.skeleton, pose, e, chain, target)
+
+    # -- validation ----------------------------------------------------------------------
+    @staticmethod
+    def _check_position(position, name: str) -> np.ndarray:
+        try:
+            x = np.asarray(position, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: must be 3 numbers (x, y, z in metres)") from None
+        if x.shape != (3,):
+            raise ValueError(f"{name}: must have shape (3,), got {x.shape}")
+        if not np.isfinite(x).all():
+            raise ValueError(f"{name}: must be finite, got {x.tolist()}")
+        return np.ascontiguousarray(x)
+
+    @staticmethod
+    def _check_positions(positions) -> np.ndarray:
+        try:
+            xs = np.asarray(positions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError("positions: must be an (N, 3) array of numbers") from None
+        if xs.ndim != 2 or xs.shape[1] != 3:
+            raise ValueError(f"positions: must have shape (N, 3), got {xs.shape}")
+        if not np.isfinite(xs).all():
+            bad = int(np.flatnonzero(~np.isfinite(xs).all(axis=1))[0])
+            raise ValueError(f"positions: row {bad} is not finite")
+        return np.ascontiguousarray(xs)
+
+    def _check_pose(self, pose, name: str) -> Pose:
+        if not isinstance(pose, Pose):
+            raise ValueError(f"{name}: must be a puppet.Pose")
+        m = len(self.skeleton)
+        if pose.batched:
+            raise ValueError(f"{name}: must be a single pose, not a batch")
+        if pose.rotations.shape != (m, 3, 3):
+            raise ValueError(f"{name}: rotations must have shape ({m}, 3, 3), got {pose.rotations.shape}")
+        if not (np.isfinite(pose.root).all() and np.isfinite(pose.rotations).all()):
+            raise ValueError(f"{name}: must be finite")
+        problem = _rotation_problems(pose.rotations)
+        if problem is not None:
+            j, text = problem
+            raise ValueError(f"{name}.rotations[{j}] ({self.skeleton.joints[j]}): {text}")
+        return pose.copy()
+
+    # -- files -----------------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """The rig file contents."""
+        character = self.character
+        data: dict = {"format": FORMAT, "version": VERSION}
+        if self.name:
+            data["name"] = self.name
+        data["character"] = character if character is not None else self.skeleton.to_dict()
+        data["settings"] = self.settings
+        data["ik"] = None if self._ik is None else {"effector": self._ik.effector, "chain": list(self._ik.chain)}
+        data["keys"] = [
+            {
+                "position": [float(v) for v in p],
+                "root": [float(v) for v in pose.root],
+                "rotations": {
+                    j: [[float(v) for v in row] for row in r]
+                    for j, r in zip(self.skeleton.joints, pose.rotations)
+                },
+            }
+            for p, pose in zip(self._positions, self._poses)
+        ]
+        return data
+
+    def save(self, path) -> None:
+        """Write the rig file atomically (a crash mid-save leaves the old file intact)."""
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=1) + "\n")
+
+    @classmethod
+    def load(cls, path) -> "Rig":
+        """Read a rig file; a malformed one raises FileFormatError naming file and field."""
+        data = read_json(path)
+        return cls.from_dict(data, source=path)
+
+    @classmethod
+    def from_dict(cls, data, source="<rig>") -> "Rig":
+        from . import characters
+
+        if not isinstance(data, dict):
+            raise FileFormatError(source, "a rig file must hold a JSON object")
+        if data.get("format") != FORMAT:
+            raise FileFormatError(source, f"not a puppet rig (format is {data.get('format')!r}, expected {FORMAT!r})",
+                                  "format")
+        if data.get("version") != VERSION:
+            raise FileFormatError(source, f"unsupported version {data.get('version')!r} (this puppet reads {VERSION})",
+                                  "version")
+        ch = data.get("character")
+        if isinstance(ch, str):
+            if ch not in characters.names():
+                raise FileFormatError(source, f"unknown built-in character {ch!r} (built-in: "
+                                      f"{', '.join(characters.names())})", "character")
+            skeleton = characters.load(ch)
+        elif isinstance(ch, dict):
+            skeleton = Skeleton.from_dict(ch, source=source, field="character")
+        else:
+            raise FileFormatError(source, "must be a built-in character name or an embedded character", "character")
+        settings = data.get("settings", {}) or {}
+        if not isinstance(settings, dict):
+            raise FileFormatError(source, "must be an object", "settings")
+        try:
+            rig = cls(skeleton, kernel=settings.get("kernel", "linear"),
+                      orthonormalize=settings.get("orthonormalize", "paper"),
+                      smoothing=settings.get("smoothing", 0.0), name=str(data.get("name", "")))
+        except (TypeError, ValueError) as err:
+            raise FileFormatError(source, str(err), "settings") from None
+        keys = data.get("keys", [])
+        if not isinstance(keys, list):
+            raise FileFormatError(source, "must be a list", "keys")
+        positions = []
+        for i, key in enumerate(keys):
+            where = f"keys[{i}]"
+            if not isinstance(key, dict):
+                raise FileFormatError(source, "must be an object", where)
+            pos = _array(key.get("position"), (3,), source, f"{where}.position")
+            root = _array(key.get("root", skeleton.offsets[0].tolist()), (3,), source, f"{where}.root")
+            rots = key.get("rotations", {})
+            if not isinstance(rots, dict):
+                raise FileFormatError(source, "must map joint names to 3×3 matrices", f"{where}.rotations")
+            mats = np.repeat(np.eye(3)[None], len(skeleton), axis=0)
+            for jname, mat in rots.items():
+                field = f"{where}.rotations.{jname}"
+                if jname not in skeleton.joints:
+                    raise FileFormatError(source, f"unknown joint {jname!r}", field)
+                j = skeleton.index(jname)
+                mats[j] = _array(mat, (3, 3), source, field)
+                problem = _rotation_problems(mats[j][None])
+                if problem is not None:
+                    raise FileFormatError(source, problem[1], field)
+            for k, other in enumerate(positions):
+                if np.linalg.norm(other - pos) <= SAME_KEY_DISTANCE:
+                    raise FileFormatError(source, f"same position as keys[{k}]; remove one", f"{where}.position")
+            positions.append(pos)
+            rig._positions = np.vstack([rig._positions, pos[None]])
+            rig._poses.append(Pose(root, mats))
+        ik_data = data.get("ik")
+        if ik_data is not None:
+            if not isinstance(ik_data, dict) or not isinstance(ik_data.get("effector"), str):
+                raise FileFormatError(source, "must be null or {\"effector\": NAME, \"chain\": [NAMES]}", "ik")
+            try:
+                rig.set_ik(ik_data["effector"], ik_data.get("chain"))
+            except ValueError as err:
+                raise FileFormatError(source, str(err), "ik") from None
+        rig._changed()
+        return rig
+
+    def copy(self) -> "Rig":
+        return Rig.from_dict(self.to_dict())
+
+
+def _vec3(position) -> np.ndarray:
+    """``position`` as a (3,) float64 array; finiteness is checked by the kernel."""
+    if type(position) is np.ndarray and position.dtype == np.float64 and position.shape == (3,):
+        return position if position.flags.c_contiguous else position.copy()
+    try:
+        x = np.asarray(position, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError("position: must be 3 numbers (x, y, z in metres)") from None
+    if x.shape != (3,):
+        raise ValueError(f"position: must have shape (3,), got {x.shape}")
+    return np.ascontiguousarray(x)
+
+
+def _rotation_problems(mats: np.ndarray):
+    """(index, text) of the first matrix that is not a rotation, or None."""
+    det = np.linalg.det(mats)
+    gram = np.swapaxes(mats, -1, -2) @ mats
+    err = np.max(np.abs(gram - np.eye(3)), axis=(-2, -1))
+    bad = np.flatnonzero((np.abs(det - 1) > ROTATION_TOLERANCE) | (err > ROTATION_TOLERANCE))
+    if bad.size == 0:
+        return None
+    j = int(bad[0])
+    return j, f"not a rotation matrix (determinant {det[j]:.3g}, orthonormality error {err[j]:.3g})"
+
+
+def _array(value, shape, source, field) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise FileFormatError(source, f"must be numbers of shape {shape}", field) from None
+    if arr.shape != shape:
+        raise FileFormatError(source, f"must have shape {shape}, got {arr.shape}", field)
+    if not np.isfinite(arr).all():
+        raise FileFormatError(source, "must be finite numbers", field)
+    return arr
+
+
+def read_json(path):
+    """Parse a JSON data file; errors name the file and line (never eval, never pickle)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileFormatError(path, "no such file") from None
+    except IsADirectoryError:
+        raise FileFormatError(path, "is a directory, not a file") from None
+    except PermissionError:
+        raise FileFormatError(path, "permission denied") from None
+    except UnicodeDecodeError:
+        raise FileFormatError(path, "not a text file (expected JSON)") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as err:
+        raise FileFormatError(path, f"not valid JSON: {err.msg} (column {err.colno})", line=err.lineno) from None
+
+
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file and rename (atomic on POSIX)."""
+    p = Path(path)
+    directory = p.parent if str(p.parent) else Path(".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=directory)
+    try:
+        # mkstemp makes 0600 files; keep the old file's mode, or the umask's default.
+        try:
+            mode = os.stat(p).st_mode & 0o777
+        except FileNotFoundError:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.chmod(tmp, mode)
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, p)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
