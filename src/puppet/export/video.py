@@ -1,0 +1,164 @@
+"""Video export: ``.mp4`` (H.264 through imageio-ffmpeg) and ``.gif`` (Pillow), rendered
+off-screen by the viewer's renderer (EGL through Mesa: no display needed).
+
+Every frame shows the character, the pink handle with its recorded path so far, and
+the keys (shaded by their influence), seen by one fixed camera framing the whole
+take, so the picture does not swim.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import PuppetError
+from . import atomic_output
+from .frames import Frames
+
+DEFAULT_SIZE = {".mp4": (1280, 720), ".gif": (640, 360)}
+
+
+def write(take, path, fps: float = 30, rig=None, progress=None, width: int | None = None,
+          height: int | None = None, samples: int = 4, camera=None, poster=None, **options) -> Path:
+    """Render ``take`` at ``fps`` to ``path`` (``.mp4`` or ``.gif``), atomically.
+
+    Parameters
+    ----------
+    width, height : int, optional
+        Frame size in pixels (default 1280×720 for MP4, 640×360 for GIF). MP4 sizes
+        are rounded up to even numbers (H.264 with 4:2:0 colour needs them).
+    samples : int
+        Multisampling for smooth edges (0 for none, faster).
+    camera : puppet.viewer.camera.Camera, optional
+        A fixed camera; by default one framing every frame of the take.
+    poster : str or Path, optional
+        Also save the middle frame as a PNG here.
+    progress : callable, optional
+        ``progress(done, total)`` in frames (evaluation, then rendering).
+    """
+    if options:
+        raise TypeError(f"video export takes no options {sorted(options)}")
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in DEFAULT_SIZE:
+        raise PuppetError(f"{path}: video export writes .mp4 or .gif")
+    w, h = DEFAULT_SIZE[suffix]
+    w, h = int(width or w), int(height or h)
+    if suffix == ".mp4":
+        w, h = w + w % 2, h + h % 2
+    frames = Frames(take, fps, rig)
+    total = len(frames)
+    renderer, cam = _renderer_and_camera(frames, (w, h), samples, camera)
+    try:
+        images = _frames(frames, renderer, cam, (w, h), progress, total)
+        with atomic_output(path) as tmp:
+            if suffix == ".mp4":
+                _write_mp4(tmp, images, fps)
+            else:
+                _write_gif(tmp, images, fps)
+    finally:
+        renderer.release()
+    if poster is not None:
+        from ..viewer.renderer import save_png
+
+        save_png(render_frame(frames, total // 2, (w, h), samples, cam), poster)
+    return path
+
+
+def _renderer_and_camera(frames: Frames, size, samples, camera):
+    try:
+        from ..viewer.camera import Camera
+        from ..viewer.renderer import OffscreenRenderer
+    except ImportError as err:
+        raise PuppetError(f"video export needs the viewer extra (pip install 'puppet[viewer]'): {err}") from None
+    renderer = OffscreenRenderer(size, samples=samples)
+    if camera is None:
+        camera = Camera()
+        camera.frame_all(bounds(frames), aspect=size[0] / size[1])
+    return renderer, camera
+
+
+def bounds(frames: Frames) -> np.ndarray:
+    """Points the fixed camera must see: joints over the take (subsampled), handle path, keys."""
+    step = max(1, len(frames) // 200)
+    joints = frames.worlds[::step, :, :3, 3].reshape(-1, 3)
+    return np.vstack([joints, frames.world_handles, _world_keys(frames, 0)])
+
+
+def _world_keys(frames: Frames, i: int) -> np.ndarray:
+    """Key positions (n, 3) in the world at frame ``i`` (keys ride with the character's ground placement)."""
+    keys = np.array([k.position for k in frames.rig.keys], dtype=np.float64).reshape(-1, 3)
+    if frames.take.roots is None or not len(keys):
+        return keys
+    from .. import rotation
+
+    _, roots = frames.take.sample_at(frames.times[i:i + 1] + frames.take.times[0])
+    x, z, heading = roots[0]
+    return keys @ rotation.rot_y(heading).T + np.array([x, 0.0, z])
+
+
+def scene_at(frames: Frames, i: int):
+    """The viewer scene of frame ``i``."""
+    from ..viewer.scene import Scene
+
+    rig = frames.rig
+    keys = _world_keys(frames, i)
+    weights = nearest = None
+    if len(keys):
+        weights = np.asarray(rig.weights_at(frames.handles[i]), dtype=np.float64)
+        nearest = rig.nearest_key(frames.handles[i])
+    return Scene(
+        skeleton=frames.skeleton,
+        worlds=frames.worlds[i],
+        handle=frames.world_handles[i],
+        keys=keys,
+        key_weights=weights,
+        nearest_key=nearest,
+        path=frames.world_handles[: i + 1] if i > 0 else None,
+    )
+
+
+def render_frame(frames: Frames, i: int, size=(1280, 720), samples: int = 4, camera=None) -> np.ndarray:
+    """Frame ``i`` as an (H, W, 3) uint8 image."""
+    renderer, cam = _renderer_and_camera(frames, size, samples, camera)
+    try:
+        return renderer.render_scene(scene_at(frames, i), cam, size)
+    finally:
+        renderer.release()
+
+
+def _frames(frames, renderer, camera, size, progress, total):
+    for i in range(total):
+        yield renderer.render_scene(scene_at(frames, i), camera, size)
+        if progress is not None:
+            progress(i + 1, total)
+
+
+def _write_mp4(tmp: Path, images, fps: float) -> None:
+    try:
+        import imageio.v2 as imageio
+    except ImportError as err:
+        raise PuppetError(f"MP4 export needs imageio and imageio-ffmpeg (pip install 'puppet[export]'): {err}") from None
+    writer = imageio.get_writer(
+        str(tmp), format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
+        quality=8, macro_block_size=2, ffmpeg_log_level="error",
+    )
+    try:
+        for image in images:
+            writer.append_data(image)
+    finally:
+        writer.close()
+
+
+def _write_gif(tmp: Path, images, fps: float) -> None:
+    from PIL import Image
+
+    # GIF delays are whole centiseconds; browsers treat delays under 2 cs as 10 cs.
+    delay_ms = max(20, int(round(100.0 / fps)) * 10)
+    frames = [Image.fromarray(im).quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+              for im in images]
+    if not frames:
+        raise PuppetError(f"{tmp}: no frames to write")
+    frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], duration=delay_ms, loop=0,
+                   optimize=False, disposal=1)
