@@ -1,0 +1,127 @@
+"""Depth frames as 16-bit greyscale PNG: the payload format of recorded depth frames.
+
+Plain PNG (any image viewer or ``PIL.Image.open`` shows a recorded frame), written and
+read with numpy and zlib only so replays need no imaging library. Rows are written
+with the PNG "Up" filter, which suits smooth depth; the reader also accepts "None",
+"Sub" and, row by row, "Average" and "Paeth", so frames re-saved by other tools load.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+
+import numpy as np
+
+from ...errors import PuppetError
+
+_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _chunk(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body) & 0xFFFFFFFF)
+
+
+def encode_png16(depth: np.ndarray, level: int = 6) -> bytes:
+    """PNG bytes of a ``(H, W)`` uint16 image (depth in mm), big-endian as PNG requires."""
+    depth = np.asarray(depth)
+    if depth.ndim != 2 or depth.dtype != np.uint16:
+        raise PuppetError(f"depth frame must be a (H, W) uint16 array, got {depth.dtype} {depth.shape}")
+    h, w = depth.shape
+    raw = depth.astype(">u2").view(np.uint8).reshape(h, 2 * w)
+    up = raw.copy()
+    up[1:] -= raw[:-1]  # uint8 arithmetic wraps, exactly as the filter is defined
+    rows = np.empty((h, 2 * w + 1), np.uint8)
+    rows[:, 0] = 2
+    rows[0, 0] = 0
+    rows[:, 1:] = up
+    rows[0, 1:] = raw[0]
+    ihdr = struct.pack(">IIBBBBB", w, h, 16, 0, 0, 0, 0)
+    return _SIGNATURE + _chunk(b"IHDR", ihdr) + _chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _chunk(b"IEND", b"")
+
+
+def decode_png16(data: bytes, source: str = "depth frame") -> np.ndarray:
+    """The ``(H, W)`` uint16 image in 16-bit greyscale PNG bytes.
+
+    Raises
+    ------
+    PuppetError
+        Naming ``source`` if the bytes are not a 16-bit greyscale PNG or are cut short.
+    """
+    if not data.startswith(_SIGNATURE):
+        raise PuppetError(f"{source}: not a PNG image")
+    pos, idat, header = 8, [], None
+    try:
+        while pos < len(data):
+            (length,) = struct.unpack_from(">I", data, pos)
+            kind = data[pos + 4 : pos + 8]
+            body = data[pos + 8 : pos + 8 + length]
+            if len(body) != length:
+                raise PuppetError(f"{source}: PNG cut short")
+            if kind == b"IHDR":
+                header = struct.unpack(">IIBBBBB", body)
+            elif kind == b"IDAT":
+                idat.append(body)
+            elif kind == b"IEND":
+                break
+            pos += 12 + length
+        if header is None:
+            raise PuppetError(f"{source}: PNG has no header")
+        w, h, bits, colour, _, _, interlace = header
+        if bits != 16 or colour != 0 or interlace != 0:
+            raise PuppetError(f"{source}: need a 16-bit greyscale non-interlaced PNG, got {bits}-bit colour type {colour}")
+        rows = np.frombuffer(zlib.decompress(b"".join(idat)), np.uint8)
+    except (struct.error, zlib.error) as err:
+        raise PuppetError(f"{source}: damaged PNG ({err})") from None
+    stride = 2 * w + 1
+    if rows.size != h * stride:
+        raise PuppetError(f"{source}: PNG holds {rows.size} bytes, expected {h * stride} for {w}x{h}")
+    rows = rows.reshape(h, stride)
+    filters = rows[:, 0]
+    out = rows[:, 1:].copy()
+    if np.all(filters <= 2):
+        # vectorized: Sub is a running sum along the row (per byte lane), Up down the columns
+        sub = filters == 1
+        if sub.any():
+            lanes = out[sub].reshape(-1, w, 2)
+            out[sub] = np.cumsum(lanes, axis=1, dtype=np.uint8).reshape(-1, 2 * w)
+        if np.all(filters[1:] == 2):  # our own files: one running sum down the columns
+            out = np.cumsum(out, axis=0, dtype=np.uint8)
+        else:
+            for y in np.flatnonzero(filters == 2):  # Up rows chain on the previous row
+                if y > 0:
+                    out[y] += out[y - 1]
+    else:
+        _unfilter_rows(out, filters, source)
+    return out.view(">u2").reshape(h, w).astype(np.uint16)
+
+
+def _unfilter_rows(out: np.ndarray, filters: np.ndarray, source: str) -> None:
+    """Row-by-row reconstruction for files using the Average or Paeth filters."""
+    h, n = out.shape
+    prev = np.zeros(n, np.int32)
+    for y in range(h):
+        f = int(filters[y])
+        cur = out[y].astype(np.int32)
+        if f == 0:
+            pass
+        elif f == 2:
+            cur = (cur + prev) & 0xFF
+        elif f in (1, 3, 4):
+            for i in range(n):
+                a = cur[i - 2] if i >= 2 else 0
+                b = prev[i]
+                if f == 1:
+                    pred = a
+                elif f == 3:
+                    pred = (a + b) >> 1
+                else:
+                    c = prev[i - 2] if i >= 2 else 0
+                    p = a + b - c
+                    pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
+                    pred = a if pa <= pb and pa <= pc else (b if pb <= pc else c)
+                cur[i] = (cur[i] + pred) & 0xFF
+        else:
+            raise PuppetError(f"{source}: PNG row {y} has unknown filter {f}")
+        out[y] = cur
+        prev = cur
