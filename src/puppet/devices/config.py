@@ -25,7 +25,7 @@ from pathlib import Path
 from ..errors import FileFormatError, PuppetError
 
 _ABSOLUTE = {
-    "centre": [0.0, 1.0, 0.3],
+    "centre": [0.0, 1.0, 0.35],
     "station": 0,  # 0 = any station / hand
     "buttons": {},
     "controls": {},
@@ -38,13 +38,13 @@ _ABSOLUTE = {
 DEFAULTS: dict = {
     "spacemouse": {
         "mode": "rate",  # "rate" (cap = velocity) or "position" (spring-back)
-        "gain": 0.5,  # m/s at full deflection (rate mode)
+        "gain": 0.8,  # m/s at full deflection (rate mode)
         "scale": 0.3,  # m at full deflection (position mode)
         "dead_zone": 0.05,  # fraction of full deflection read as zero
         "curve": 2.0,  # response exponent in rate mode (1 = linear)
         "position_curve": 1.0,  # response exponent in position mode
         "frame": "camera",  # "camera" (push right = right on screen) or "world"
-        "centre": [0.0, 1.0, 0.3],  # start / rest position of the handle, m
+        "centre": [0.0, 1.0, 0.35],  # start / rest position of the handle, m
         "hold_timeout": 1.0,  # s a deflection is held through silence (0 = forever)
         "axes": {"x": "tx", "y": "-tz", "z": "ty"},  # handle axis <- signed HID axis
         "buttons": {"0": "set_key", "1": "record"},  # button number -> action

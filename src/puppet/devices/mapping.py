@@ -294,7 +294,7 @@ def unshape(values, dead_zone: float = 0.05, curve: float = 2.0) -> np.ndarray:
 class Mapping:
     """Base: ``handle`` (3,), ``update(sample)``, button actions and named controls."""
 
-    def __init__(self, centre=(0.0, 1.0, 0.3), buttons: dict | None = None, controls: dict | None = None) -> None:
+    def __init__(self, centre=(0.0, 1.0, 0.35), buttons: dict | None = None, controls: dict | None = None) -> None:
         self.centre = np.array(centre, dtype=float).reshape(3)
         self.handle = self.centre.copy()
         self.buttons = {int(k): str(v) for k, v in (DEFAULT_BUTTONS if buttons is None else buttons).items()}
@@ -382,7 +382,7 @@ class RateMapping(_CapMapping):
         values; longer gaps are silence (the old value held).
     """
 
-    def __init__(self, gain=0.5, hold_timeout=1.0, max_step=0.25, ramp_limit=0.05, **kw) -> None:
+    def __init__(self, gain=0.8, hold_timeout=1.0, max_step=0.25, ramp_limit=0.05, **kw) -> None:
         super().__init__(**kw)
         if not gain >= 0:
             raise PuppetError(f"gain must be ≥ 0 m/s, got {gain}")
@@ -538,7 +538,7 @@ def mapping_for(device, config: dict | None = None) -> Mapping:
         config = load_config()
     section = dict(config.get(kind, {}))
     common = {
-        "centre": section.get("centre", (0.0, 1.0, 0.3)),
+        "centre": section.get("centre", (0.0, 1.0, 0.35)),
         "buttons": {int(k): v for k, v in section.get("buttons", {}).items()},
         "controls": section.get("controls", {}),
     }
@@ -552,7 +552,7 @@ def mapping_for(device, config: dict | None = None) -> Mapping:
         }
         mode = section.get("mode", "rate")
         if mode == "rate":
-            return RateMapping(gain=section.get("gain", 0.5), curve=section.get("curve", 2.0),
+            return RateMapping(gain=section.get("gain", 0.8), curve=section.get("curve", 2.0),
                                hold_timeout=section.get("hold_timeout", 1.0), **cap)
         if mode == "position":
             return PositionMapping(scale=section.get("scale", 0.3), curve=section.get("position_curve", 1.0), **cap)
