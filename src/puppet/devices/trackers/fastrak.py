@@ -1,0 +1,172 @@
+"""Polhemus FASTRAK: set-up commands, ASCII and binary records, and their encoders.
+
+Wire facts (RS-232 8N1, up to 115200 Bd, 120 Hz shared among the active stations):
+
+- Single-letter commands: ``c``/``C`` continuous off/on, ``P`` one record per
+  station, ``F``/``f`` ASCII/binary, ``U``/``u`` inches/centimetres. The output list
+  ``O<station>,<items>\\r`` (items: 0 space, 1 CRLF, 2 x y z, 4 azimuth elevation
+  roll, 11 quaternion) ends in CR.
+- ASCII record (``F``, ``O<st>,2,4,1``), 47 bytes: ``'0'``, station ``'1'..'4'``, a
+  status character (space = none), six 7-character fields ``Sxxx.xx`` (x y z in the
+  selected units, azimuth elevation roll in degrees), CRLF.
+- Binary record (``f``, ``O<st>,2,11,0``), 32 bytes: ``'0'``, station, status, 3
+  float32 position, 4 float32 quaternion ``w x y z`` (little-endian), a space.
+- A record starts with ``'0'`` plus a valid station character; that is where the
+  parser resyncs.
+
+Orientation: azimuth, elevation, roll rotate about the tracker's Z, Y, X axes in
+that order (``R = Rz(az) Ry(el) Rx(roll)``); samples carry it as a quaternion.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+
+import numpy as np
+
+from ... import rotation
+from ..base import Sample
+from .framing import INVALID, NEED_MORE, StreamParser
+
+RATE_HZ = 120.0
+MAX_STATIONS = 4
+DEFAULT_BAUD = 115200
+ASCII_LEN = 47
+BINARY_LEN = 32
+UNIT_SCALE = {"in": 0.0254, "cm": 0.01}
+#: reject binary records whose quaternion is this far from unit length
+QUAT_TOLERANCE = 1e-3
+
+_FIELD = rb"([ +\-0-9]{4}\.[0-9]{2})"
+_ASCII_RE = re.compile(rb"0([1-4])([\x20-\x7e])" + _FIELD * 6 + rb"\r\n")
+_BIN = struct.Struct("<3s7fc")
+
+
+class _FastrakParser(StreamParser):
+    record_len = 0
+    max_record = ASCII_LEN
+
+    def __init__(self, units: str = "cm", stations: tuple[int, ...] | None = None) -> None:
+        super().__init__()
+        if units not in UNIT_SCALE:
+            raise ValueError(f"units={units!r}: FASTRAK units are 'in' or 'cm'")
+        self.units = units
+        self.scale = UNIT_SCALE[units]
+        self.stations = stations
+
+    def find_start(self, buf, i):
+        n = len(buf)
+        while True:
+            j = buf.find(b"0", i)
+            if j < 0:
+                return -1
+            if j + 1 >= n or 0x31 <= buf[j + 1] <= 0x34:
+                return j
+            i = j + 1
+
+    def _sample(self, t, station, status, position, orientation) -> Sample | None:
+        if self.stations is not None and station not in self.stations:
+            self.ignored += 1
+            return None
+        extra = {} if status == " " else {"status": status}
+        return Sample(
+            t=t, kind="tracker", position=position, orientation=orientation, station=station, extra=extra
+        )
+
+
+class FastrakAsciiParser(_FastrakParser):
+    """47-byte ASCII records (x y z, azimuth elevation roll, CRLF).
+
+    Parameters
+    ----------
+    units : {"cm", "in"}
+        The position units the tracker was set to (``u``/``U``).
+    stations : tuple of int, optional
+        Keep only these stations (1..4); None keeps all.
+    """
+
+    protocol = "fastrak-ascii"
+    record_len = ASCII_LEN
+
+    def decode(self, buf, j, t):
+        if len(buf) - j < ASCII_LEN:
+            # A CRLF early means a cut record: no need to wait for the rest.
+            if buf.find(b"\n", j, len(buf)) >= 0:
+                return INVALID, None
+            return NEED_MORE, None
+        m = _ASCII_RE.fullmatch(buf, j, j + ASCII_LEN)
+        if m is None:
+            return INVALID, None
+        vals = [float(m.group(k)) for k in range(3, 9)]
+        position = np.array(vals[:3]) * self.scale
+        mat = rotation.from_euler(np.radians(vals[3:]), "ZYX")
+        orientation = rotation.to_quaternion(mat)
+        return ASCII_LEN, self._sample(t, int(m.group(1)), chr(m.group(2)[0]), position, orientation)
+
+
+class FastrakBinaryParser(_FastrakParser):
+    """32-byte binary records (position float32 ×3, quaternion w x y z float32 ×4)."""
+
+    protocol = "fastrak-binary"
+    record_len = BINARY_LEN
+    max_record = BINARY_LEN
+
+    def decode(self, buf, j, t):
+        if len(buf) - j < BINARY_LEN:
+            return NEED_MORE, None
+        head, px, py, pz, qw, qx, qy, qz, tail = _BIN.unpack_from(buf, j)
+        status = head[2]
+        if tail != b" " or not 0x20 <= status <= 0x7E:
+            return INVALID, None
+        q = np.array([qw, qx, qy, qz])
+        p = np.array([px, py, pz])
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+            return INVALID, None
+        if abs(float(q @ q) - 1.0) > 2 * QUAT_TOLERANCE or np.any(np.abs(p) > 1e4):
+            return INVALID, None
+        return BINARY_LEN, self._sample(t, head[1] - 0x30, chr(status), p * self.scale, q)
+
+
+def make_parser(fmt: str = "binary", units: str = "cm", stations=None) -> _FastrakParser:
+    """The parser for records in ``fmt`` ("ascii" or "binary")."""
+    if fmt == "ascii":
+        return FastrakAsciiParser(units, stations)
+    if fmt == "binary":
+        return FastrakBinaryParser(units, stations)
+    raise ValueError(f"format={fmt!r}: FASTRAK format is 'ascii' or 'binary'")
+
+
+def setup_commands(fmt: str, units: str, stations=None) -> list[bytes]:
+    """Commands that put the tracker into the state the parser expects."""
+    items = "2,4,1" if fmt == "ascii" else "2,11,0"
+    cmds = [f"O{s},{items}\r".encode() for s in (stations or range(1, MAX_STATIONS + 1))]
+    cmds.append(b"u" if units == "cm" else b"U")
+    cmds.append(b"F" if fmt == "ascii" else b"f")
+    return cmds
+
+
+# -- encoders (the device's side; used by the simulator and the shipped logs) ----------
+def encode_ascii(station: int, position, aer_deg, status: str = " ") -> bytes:
+    """One ASCII record; ``position`` in the tracker's units, angles in degrees."""
+    fields = "".join(_field(v) for v in (*position, *aer_deg))
+    return f"0{station}{status}{fields}\r\n".encode("ascii")
+
+
+def _field(v: float) -> str:
+    v = float(np.clip(v, -999.99, 999.99))
+    return f"{v:7.2f}"
+
+
+def encode_binary(station: int, position, quaternion, status: str = " ") -> bytes:
+    """One binary record; ``position`` in the tracker's units, quaternion ``w x y z``."""
+    head = b"0" + str(station).encode() + status.encode("ascii")
+    return _BIN.pack(head, *(float(v) for v in position), *(float(v) for v in quaternion), b" ")
+
+
+def quantized_ascii(position, aer_deg) -> tuple[np.ndarray, np.ndarray]:
+    """What an ASCII record of these values decodes to: ``(position, aer)`` rounded."""
+    return (
+        np.array([float(_field(v)) for v in position]),
+        np.array([float(_field(v)) for v in aer_deg]),
+    )

@@ -1,0 +1,136 @@
+"""Ascension Flock of Birds: POSITION/QUATERNION records with high-bit framing.
+
+Wire facts (RS-232; about 100 records/s; rates unverified):
+
+- Single-byte commands: ``]`` POSITION/QUATERNION output, ``B`` POINT (stops a
+  stream and sends one record), ``@`` STREAM. Group mode (one record per bird,
+  with the bird's address appended) is switched on with CHANGE VALUE ``P``,
+  parameter 35, value 1 (unverified).
+- Words are sent LSB first, 7 data bits per byte; only the first byte of a record
+  has bit 7 set, which is how the parser resyncs. ``word = ((msb & 0x7F) << 7 |
+  (lsb & 0x7F)) << 2`` read as int16; position (inches) ``= word · R / 32768`` with
+  ``R`` the full-scale range (36 in standard, 72 or 144 for the extended range
+  transmitter); quaternion components ``= word / 32768`` (``w x y z``).
+- A record is 14 bytes (x y z, w x y z), 15 in group mode (plus the address).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..base import Sample
+from .framing import INVALID, NEED_MORE, StreamParser
+
+DEFAULT_BAUD = 115200
+RATE_HZ = 100.0
+RECORD_LEN = 14
+GROUP_LEN = 15
+RANGES = (36.0, 72.0, 144.0)
+INCH = 0.0254
+#: 14-bit components: a unit quaternion decodes within a few 1e-4 of norm 1
+QUAT_TOLERANCE = 5e-3
+MAX_ADDRESS = 30
+
+
+def decode_words(raw) -> np.ndarray:
+    """Signed words of ``raw`` (an even number of bytes, LSB first), as int16 values."""
+    b = np.frombuffer(bytes(raw), dtype=np.uint8).astype(np.int32)
+    word = (((b[1::2] & 0x7F) << 7) | (b[0::2] & 0x7F)) << 2
+    return np.where(word >= 0x8000, word - 0x10000, word)
+
+
+def encode_words(words) -> bytes:
+    """Inverse of :func:`decode_words` for int16 words (the low 2 bits are lost).
+
+    The first byte gets the phasing bit 7.
+    """
+    w = (np.asarray(words, dtype=np.int64) & 0xFFFF) >> 2
+    out = bytearray()
+    for v in w:
+        out += bytes((int(v) & 0x7F, (int(v) >> 7) & 0x7F))
+    out[0] |= 0x80
+    return bytes(out)
+
+
+class FlockParser(StreamParser):
+    """Position/quaternion records, standalone (``group=False``) or group mode.
+
+    Parameters
+    ----------
+    full_range : float
+        Position full scale in inches (36, 72 or 144).
+    group : bool
+        Records end with the bird's address byte, which becomes ``station``.
+    station : int
+        Station reported for standalone records.
+    stations : tuple of int, optional
+        Group mode: keep only these addresses.
+    """
+
+    protocol = "flock"
+
+    def __init__(self, full_range: float = 36.0, group: bool = False, station: int = 1, stations=None) -> None:
+        super().__init__()
+        if float(full_range) not in RANGES:
+            raise ValueError(f"range={full_range!r}: Flock full-scale range is 36, 72 or 144 (inches)")
+        self.full_range = float(full_range)
+        self.group = bool(group)
+        self.station = int(station)
+        self.stations = stations
+        self.record_len = GROUP_LEN if group else RECORD_LEN
+        self.max_record = self.record_len
+        if group:
+            self.protocol = "flock-group"
+
+    def find_start(self, buf, i):
+        n = len(buf)
+        for j in range(i, n):
+            if buf[j] & 0x80:
+                return j
+        return -1
+
+    def decode(self, buf, j, t):
+        end = min(len(buf), j + self.record_len)
+        for k in range(j + 1, end):
+            if buf[k] & 0x80:
+                return INVALID, None  # a record start inside: this one was cut
+        if end - j < self.record_len:
+            return NEED_MORE, None
+        words = decode_words(buf[j : j + RECORD_LEN])
+        position = words[:3] * (self.full_range / 32768.0 * INCH)
+        q = words[3:] / 32768.0
+        if abs(float(q @ q) - 1.0) > 2 * QUAT_TOLERANCE:
+            return INVALID, None
+        station = self.station
+        if self.group:
+            station = buf[j + RECORD_LEN]
+            if not 1 <= station <= MAX_ADDRESS:
+                return INVALID, None
+        if self.stations is not None and station not in self.stations:
+            self.ignored += 1
+            return self.record_len, None
+        return self.record_len, Sample(t=t, kind="tracker", position=position, orientation=q, station=station)
+
+
+def setup_commands(group: bool) -> list[bytes]:
+    """POSITION/QUATERNION mode, and group mode if wanted."""
+    cmds = [b"]"]
+    if group:
+        cmds.append(b"P\x23\x01")
+    return cmds
+
+
+def quantize(position_in, quaternion, full_range: float = 36.0) -> np.ndarray:
+    """int16 words for a position (inches) and quaternion, as the bird sends them."""
+    pos = np.round(np.asarray(position_in, float) / full_range * 32768.0 / 4) * 4
+    quat = np.round(np.asarray(quaternion, float) * 32768.0 / 4) * 4
+    words = np.concatenate([pos, quat])
+    return np.clip(words, -32768, 32764).astype(np.int64)
+
+
+def encode_record(words, address: int | None = None) -> bytes:
+    """One record from 7 int16 words (see :func:`quantize`), plus the group address."""
+    data = encode_words(words)
+    if address is not None:
+        data += bytes((address & 0x7F,))
+    return data

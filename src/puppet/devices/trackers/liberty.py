@@ -1,0 +1,131 @@
+"""Polhemus Liberty and Patriot: binary frames with the ``LY``/``PA`` preamble.
+
+Wire facts (115200 Bd; Liberty 240 Hz, Patriot 60 Hz per sensor):
+
+- Commands end in CR: ``c`` stop / ``C`` continuous, ``P`` one frame per sensor,
+  ``F1`` binary output, ``U0``/``U1`` inches/centimetres, ``O*,2,7,8,0`` output
+  list (position, quaternion, timestamp, space) for every sensor.
+- Frame: 8-byte little-endian header {preamble ``'LY'`` (Liberty) or ``'PA'``
+  (Patriot), u8 station (1-based), u8 command, u8 error, u8 reserved, int16
+  payload length}, then the payload: 3 float32 position, 4 float32 quaternion
+  ``w x y z``, u32 timestamp (milliseconds), a space (33 bytes).
+- The parser resyncs on the preamble and accepts a frame only if its length,
+  station and a unit quaternion are plausible, so a cut frame followed by a good
+  one costs only the cut frame.
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+from ..base import Sample
+from .framing import INVALID, NEED_MORE, StreamParser
+
+DEFAULT_BAUD = 115200
+MODELS = {
+    "liberty": {"preamble": b"LY", "rate": 240.0, "stations": 16, "model": "Polhemus Liberty"},
+    "patriot": {"preamble": b"PA", "rate": 60.0, "stations": 2, "model": "Polhemus Patriot"},
+}
+HEADER = struct.Struct("<2sBBBBh")
+PAYLOAD = struct.Struct("<3f4fIc")
+FRAME_LEN = HEADER.size + PAYLOAD.size
+UNIT_SCALE = {"in": 0.0254, "cm": 0.01}
+QUAT_TOLERANCE = 1e-3
+_WRAP = 1 << 32
+
+
+class LibertyParser(StreamParser):
+    """Frames of a Liberty (``model="liberty"``) or Patriot (``model="patriot"``).
+
+    Parameters
+    ----------
+    model : {"liberty", "patriot"}
+        Picks the preamble and the station range.
+    units : {"in", "cm"}
+        The units the tracker sends positions in (``U0``/``U1``).
+    stations : tuple of int, optional
+        Keep only these sensors; None keeps all.
+
+    Samples carry ``device_t`` from the frame's millisecond timestamp (unwrapped
+    across the u32 wrap, seconds), and ``extra["error"]`` when the frame's error
+    byte is set.
+    """
+
+    max_record = FRAME_LEN
+    start_tail = 1
+
+    def __init__(self, model: str = "liberty", units: str = "in", stations=None) -> None:
+        super().__init__()
+        if model not in MODELS:
+            raise ValueError(f"unknown Polhemus model {model!r}")
+        if units not in UNIT_SCALE:
+            raise ValueError(f"units={units!r}: Liberty/Patriot units are 'in' or 'cm'")
+        self.protocol = model
+        self.model = model
+        self.preamble = MODELS[model]["preamble"]
+        self.max_station = MODELS[model]["stations"]
+        self.units = units
+        self.scale = UNIT_SCALE[units]
+        self.stations = stations
+        self._last_ms: int | None = None
+        self._wraps = 0
+
+    def find_start(self, buf, i):
+        j = buf.find(self.preamble, i)
+        if j < 0 and buf.endswith(self.preamble[:1]):
+            return len(buf) - 1  # maybe the first preamble byte; decode waits
+        return j
+
+    def decode(self, buf, j, t):
+        if len(buf) - j < FRAME_LEN:
+            if len(buf) - j >= HEADER.size and not self._header_ok(buf, j):
+                return INVALID, None
+            return NEED_MORE, None
+        if not self._header_ok(buf, j):
+            return INVALID, None
+        _, station, _cmd, error, _res, _length = HEADER.unpack_from(buf, j)
+        px, py, pz, qw, qx, qy, qz, ms, tail = PAYLOAD.unpack_from(buf, j + HEADER.size)
+        if tail != b" ":
+            return INVALID, None
+        q = np.array([qw, qx, qy, qz])
+        p = np.array([px, py, pz])
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+            return INVALID, None
+        if abs(float(q @ q) - 1.0) > 2 * QUAT_TOLERANCE or np.any(np.abs(p) > 1e4):
+            return INVALID, None
+        if self.stations is not None and station not in self.stations:
+            self.ignored += 1
+            return FRAME_LEN, None
+        return FRAME_LEN, Sample(
+            t=t,
+            kind="tracker",
+            device_t=self._unwrap(ms),
+            position=p * self.scale,
+            orientation=q,
+            station=station,
+            extra={"error": error} if error else {},
+        )
+
+    def _header_ok(self, buf, j) -> bool:
+        pre, station, _cmd, _error, _res, length = HEADER.unpack_from(buf, j)
+        return pre == self.preamble and 1 <= station <= self.max_station and length == PAYLOAD.size
+
+    def _unwrap(self, ms: int) -> float:
+        if self._last_ms is not None and ms < self._last_ms and self._last_ms - ms > _WRAP // 2:
+            self._wraps += 1
+        self._last_ms = ms
+        return (ms + self._wraps * _WRAP) / 1000.0
+
+
+def setup_commands(units: str) -> list[bytes]:
+    """Binary output, units and the output list the parser expects."""
+    return [b"F1\r", b"U1\r" if units == "cm" else b"U0\r", b"O*,2,7,8,0\r"]
+
+
+def encode_frame(model: str, station: int, position, quaternion, ms: int, error: int = 0, command: int = 0x43) -> bytes:
+    """One frame as the tracker sends it; ``position`` in the tracker's units."""
+    head = HEADER.pack(MODELS[model]["preamble"], station, command, error, 0, PAYLOAD.size)
+    body = PAYLOAD.pack(*(float(v) for v in position), *(float(v) for v in quaternion), int(ms) % _WRAP, b" ")
+    return head + body

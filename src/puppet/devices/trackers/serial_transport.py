@@ -1,0 +1,252 @@
+"""A pyserial transport for trackers: open, set up, stream raw reads, stop on close.
+
+:class:`SerialTransport` delivers every serial read as one :class:`Chunk` stamped
+with ``time.monotonic()`` on arrival, so device logs keep the bytes and their timing
+exactly. Opening runs the protocol's :class:`Handshake`: stop any running stream,
+flush, send the set-up commands, ask for one record and wait until a fresh parser
+decodes one (the bytes read meanwhile are handed on by the first ``read`` calls, so
+nothing received is lost), then start continuous output. A tracker that does not
+answer in time is a :class:`DeviceError` naming the port and protocol.
+
+Faults follow the :class:`~puppet.devices.base.Transport` contract: ``read`` raises
+``OSError`` when the port vanishes (cable pulled, adapter unplugged) and ``open``
+raises while it is gone, so :class:`~puppet.devices.base.Device` reports the loss,
+retries and resumes (re-running the set-up, since a USB tracker that lost power
+forgets it).
+
+pty catches (for simulators): DTR/RTS are set before opening, because changing them
+on an open pty raises; bytes written before the port is open are lost.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from ...errors import DeviceError
+from ..base import Chunk, Parser, Transport
+
+READ_SIZE = 4096
+
+
+@dataclass(frozen=True)
+class Handshake:
+    """What a protocol sends when the port opens and closes (all optional).
+
+    Attributes
+    ----------
+    stop : bytes
+        Stops continuous output; sent first on open and last on close.
+    setup : tuple of bytes
+        Configuration commands (output list, units, format).
+    probe : bytes
+        Asks for one record; the open waits for a valid record either way.
+    stream : bytes
+        Starts continuous output.
+    settle : float
+        Seconds to wait after ``stop`` before flushing the input (a record in
+        flight finishes).
+    gap : float
+        Seconds between set-up commands, for firmwares that need a pause.
+    """
+
+    stop: bytes | None = None
+    setup: tuple[bytes, ...] = ()
+    probe: bytes | None = None
+    stream: bytes | None = None
+    settle: float = 0.05
+    gap: float = 0.0
+
+
+class SerialTransport(Transport):
+    """A serial port opened through pyserial.
+
+    Parameters
+    ----------
+    port : str
+        Device path, e.g. ``/dev/ttyUSB0`` (a stable ``/dev/serial/by-id/…`` link
+        survives re-plugging).
+    baud : int
+        Line rate; must match the tracker's.
+    protocol, model : str
+        For messages (``"fastrak"``, ``"Polhemus FASTRAK"``).
+    handshake : Handshake
+        Set-up and stop commands.
+    probe_parser : callable
+        Makes a fresh parser used to recognize the first valid record.
+    timeout : float
+        Seconds to wait for that record.
+    dtr, rts : bool or None
+        Modem-line levels applied before opening (None leaves pyserial's default).
+    """
+
+    def __init__(
+        self,
+        port: str,
+        baud: int,
+        protocol: str,
+        model: str,
+        handshake: Handshake,
+        probe_parser: Callable[[], Parser],
+        timeout: float = 2.0,
+        dtr: bool | None = None,
+        rts: bool | None = None,
+    ) -> None:
+        self.port = port
+        self.baud = int(baud)
+        self.protocol = protocol
+        self.model = model
+        self.handshake = handshake
+        self.probe_parser = probe_parser
+        self.timeout = float(timeout)
+        self.dtr = dtr
+        self.rts = rts
+        self._ser = None
+        self._poll = None
+        self._held: list[Chunk] = []
+
+    # -- lifecycle -------------------------------------------------------------
+    def open(self) -> None:
+        import serial
+
+        ser = serial.Serial()
+        ser.port = self.port
+        ser.baudrate = self.baud
+        ser.timeout = 0
+        ser.write_timeout = 1.0
+        if self.dtr is not None:
+            ser.dtr = self.dtr
+        if self.rts is not None:
+            ser.rts = self.rts
+        try:
+            ser.open()
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DeviceError(
+                f"{self.model} on {self.port}: cannot open the port ({_reason(err)}); check the cable and the "
+                f"port name ('puppet devices' lists serial ports) and that you may use it (udev/70-puppet.rules)"
+            ) from None
+        self._ser = ser
+        self._poll = select.poll()
+        self._poll.register(ser.fileno(), select.POLLIN | select.POLLERR | select.POLLHUP)
+        self._held = []
+        try:
+            self._run_handshake()
+        except OSError as err:
+            self._drop()
+            raise DeviceError(f"{self.model} on {self.port}: the port failed during set-up ({_reason(err)})") from None
+        except BaseException:
+            self._drop()
+            raise
+
+    def close(self) -> None:
+        ser = self._ser
+        if ser is None:
+            return
+        try:
+            if self.handshake.stop:
+                ser.write(self.handshake.stop)
+                ser.flush()
+        except Exception:  # noqa: BLE001 - the port may already be gone; closing must go on
+            pass
+        self._drop()
+
+    def _drop(self) -> None:
+        ser, self._ser, self._poll = self._ser, None, None
+        if ser is not None:
+            try:
+                ser.close()
+            except Exception:  # noqa: BLE001 - a vanished port can fail to close
+                pass
+
+    @property
+    def is_open(self) -> bool:
+        return self._ser is not None
+
+    # -- I/O -------------------------------------------------------------------
+    def write(self, data: bytes) -> None:
+        if self._ser is None:
+            raise OSError(f"{self.port}: port is not open")
+        try:
+            self._ser.write(data)
+        except Exception as err:  # noqa: BLE001 - pyserial raises several types; all mean "lost"
+            raise OSError(f"{self.port}: write failed ({_reason(err)})") from None
+
+    def read(self, timeout: float) -> Chunk | None:
+        if self._held:
+            return self._held.pop(0)
+        return self._read_raw(timeout)
+
+    def _read_raw(self, timeout: float) -> Chunk | None:
+        ser = self._ser
+        if ser is None:
+            raise OSError(f"{self.port}: port is not open")
+        if not self._poll.poll(max(0.0, timeout) * 1000.0):
+            return None
+        t = time.monotonic()
+        try:
+            waiting = ser.in_waiting
+            data = ser.read(max(1, min(waiting, READ_SIZE)))
+        except Exception as err:  # noqa: BLE001 - SerialException, OSError, TypeError on a closed fd
+            raise OSError(f"{self.port}: the port vanished ({_reason(err)}); cable pulled?") from None
+        if not data:
+            raise OSError(f"{self.port}: the port vanished; cable pulled?")
+        return Chunk(t, data)
+
+    def _send(self, data: bytes) -> None:
+        self._ser.write(data)
+
+    def _run_handshake(self) -> None:
+        hs = self.handshake
+        ser = self._ser
+        if hs.stop:
+            self._send(hs.stop)
+            ser.flush()
+            time.sleep(hs.settle)
+            ser.reset_input_buffer()
+        for cmd in hs.setup:
+            self._send(cmd)
+            if hs.gap:
+                time.sleep(hs.gap)
+        if hs.probe:
+            self._send(hs.probe)
+        parser = self.probe_parser()
+        received = 0
+        deadline = time.monotonic() + self.timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise DeviceError(self._no_answer(received))
+            chunk = self._read_raw(min(remaining, 0.05))
+            if chunk is None:
+                continue
+            self._held.append(chunk)
+            received += len(chunk.data)
+            if parser.feed(chunk):
+                break
+        if hs.stream:
+            self._send(hs.stream)
+
+    def _no_answer(self, received: int) -> str:
+        where = f"{self.model} on {self.port} ({self.protocol}, {self.baud} Bd)"
+        if received:
+            return (
+                f"{where}: received {received} bytes but no valid {self.protocol} record within "
+                f"{self.timeout:g} s; a baud mismatch (set ?baud= to the tracker's rate) or the wrong protocol?"
+            )
+        return (
+            f"{where}: no answer to the set-up commands within {self.timeout:g} s; check that the tracker is "
+            f"powered and connected, and its baud rate (?baud=)"
+        )
+
+
+def _reason(err: BaseException) -> str:
+    text = str(err).strip() or type(err).__name__
+    return text.splitlines()[0]
+
+
+def port_exists(port: str) -> bool:
+    """True if the device path exists (a cheap pre-check for messages)."""
+    return os.path.exists(port)
