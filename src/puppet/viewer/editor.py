@@ -1,0 +1,686 @@
+"""The editing model of the viewer, independent of OpenGL and of any window.
+
+An :class:`Editor` holds a rig, the handle, the displayed pose, the selection, the
+undo history and the recorder/player; the window turns mouse and keys into its
+method calls, and tests call the same methods directly.
+
+The pose rule (paper §3): with keys, moving the handle sets the pose to the rig's
+interpolation at the handle; dragging a part edits the displayed pose by hand (the
+rig is unchanged) until **Set** binds it to the handle's position as a key.
+
+Extension points for live capture
+---------------------------------
+``Editor.handle_source``
+    Any :class:`HandleSource` (an object with ``poll() -> (3,) array | None``, or a
+    plain callable returning the same). It is polled once per frame by
+    :meth:`Editor.update`; a returned position moves the handle. Its optional
+    ``status`` string is shown in the panel's device line.
+``Editor.playback``
+    Any :class:`Playback` (record / stop / play / pause / seek, ``state``, ``time``,
+    ``duration``, ``loop``, ``speed``, ``path``, ``update(dt, handle)``). The
+    built-in :class:`PathRecorder` records the handle's path in memory and replays
+    it; the capture engineer's take recorder can replace it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import PuppetError
+from ..rotation import from_axis_angle
+from ..skeleton import Pose
+from . import picking
+from .scene import SHADOW_HEIGHT, Scene, build_scene
+
+UNDO_LIMIT = 200
+KERNELS = ("linear", "cubic")
+ORTHONORMALIZATIONS = ("paper", "polar")
+# A drag is a click until the cursor has moved this many pixels.
+CLICK_SLOP = 3.0
+# Ctrl-drag on a part spins it about its own axis by this many radians per pixel.
+SPIN_PER_PIXEL = 0.01
+# Grabs closer than this to the pivot (metres) turn by cursor motion instead.
+TRACKBALL_RADIUS = 0.04
+# Far-away plane hits (grazing views) would throw the handle kilometres away.
+MAX_DRAG_DISTANCE = 50.0
+
+
+# -- extension interfaces -----------------------------------------------------------
+@runtime_checkable
+class HandleSource(Protocol):
+    """Something that moves the handle each frame (a device, a script, a simulation)."""
+
+    def poll(self) -> np.ndarray | None:
+        """The handle's new world position (3,) in metres, or None to leave it."""
+
+
+class _CallableSource:
+    def __init__(self, fn: Callable[[], object]):
+        self.fn = fn
+        self.status = getattr(fn, "__name__", "source")
+
+    def poll(self):
+        return self.fn()
+
+
+@runtime_checkable
+class Playback(Protocol):
+    """A recorder/player of handle motion behind the Record / Play / Stop buttons.
+
+    ``state`` is one of ``"idle"``, ``"recording"``, ``"playing"``, ``"paused"``;
+    ``time`` and ``duration`` are seconds; ``speed`` scales playback; ``loop``
+    repeats it. ``update(dt, handle)`` is called once per frame with the seconds
+    since the last frame and the current handle; while playing it returns the
+    handle position to show (else None). ``path`` (k, 3) is drawn in the scene.
+    """
+
+    state: str
+    loop: bool
+    speed: float
+
+    @property
+    def time(self) -> float: ...
+
+    @property
+    def duration(self) -> float: ...
+
+    @property
+    def path(self) -> np.ndarray: ...
+
+    def record(self) -> None: ...
+
+    def stop(self) -> None: ...
+
+    def play(self) -> None: ...
+
+    def pause(self) -> None: ...
+
+    def seek(self, t: float) -> None: ...
+
+    def update(self, dt: float, handle: np.ndarray) -> np.ndarray | None: ...
+
+
+class PathRecorder:
+    """In-memory recording and replay of the handle's path (the built-in :class:`Playback`).
+
+    Recording appends ``(t, handle)`` once per frame; playing interpolates the
+    handle linearly between samples at ``speed`` × real time.
+    """
+
+    def __init__(self):
+        self.state = "idle"
+        self.loop = True
+        self.speed = 1.0
+        self._t = 0.0
+        self._times: list[float] = []
+        self._points: list[np.ndarray] = []
+
+    @property
+    def time(self) -> float:
+        return self._t
+
+    @property
+    def duration(self) -> float:
+        return self._times[-1] if self._times else 0.0
+
+    @property
+    def path(self) -> np.ndarray:
+        return np.array(self._points, dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.array(self._times, dtype=np.float64)
+
+    def record(self) -> None:
+        self._times, self._points, self._t = [], [], 0.0
+        self.state = "recording"
+
+    def stop(self) -> None:
+        self.state = "idle"
+        if not self._times:
+            self._t = 0.0
+
+    def play(self) -> None:
+        if not self._times:
+            raise PuppetError("nothing recorded yet: press Record, move the handle, then Stop")
+        if self._t >= self.duration:
+            self._t = 0.0
+        self.state = "playing"
+
+    def pause(self) -> None:
+        if self.state == "playing":
+            self.state = "paused"
+
+    def seek(self, t: float) -> None:
+        self._t = float(np.clip(t, 0.0, self.duration))
+
+    def sample(self, t: float) -> np.ndarray:
+        """The recorded handle at time ``t`` seconds (clamped), shape (3,)."""
+        times, pts = self.times, self.path
+        if len(times) == 1:
+            return pts[0].copy()
+        return np.array([np.interp(t, times, pts[:, k]) for k in range(3)])
+
+    def update(self, dt: float, handle) -> np.ndarray | None:
+        if self.state == "recording":
+            if self._times:
+                self._t += max(float(dt), 0.0)
+            self._times.append(self._t)
+            self._points.append(np.array(handle, dtype=np.float64))
+            return None
+        if self.state == "playing":
+            self._t += max(float(dt), 0.0) * self.speed
+            if self._t > self.duration:
+                if self.loop and self.duration > 0:
+                    self._t %= self.duration
+                else:
+                    self._t = self.duration
+                    self.state = "paused"
+            return self.sample(self._t)
+        if self.state == "paused" and self._times:
+            return self.sample(self._t)
+        return None
+
+
+# -- drags --------------------------------------------------------------------------
+@dataclass
+class _Drag:
+    kind: str                  # handle | shadow | key | rotate | spin | root | orbit
+    hit: picking.Hit | None
+    camera: object
+    size: tuple[int, int]
+    start_xy: tuple[float, float]
+    plane: tuple[np.ndarray, np.ndarray] | None = None
+    start: np.ndarray | None = None      # the dragged thing's start position
+    pose0: Pose | None = None
+    parent_rot: np.ndarray | None = None
+    pivot: np.ndarray | None = None
+    axis: np.ndarray | None = None
+    moved: bool = False
+
+
+@dataclass
+class _Snapshot:
+    keys: list
+    handle: np.ndarray
+    pose: Pose
+    settings: dict
+    posed: bool
+
+
+class Editor:
+    """The state and commands of the viewer.
+
+    Parameters
+    ----------
+    rig : puppet.Rig
+    path : str or Path, optional
+        The rig file being edited (Save writes there); None for a built-in rig.
+    handle : array_like (3,), optional
+        The start handle position, metres; default the nearest key's position, or
+        in front of the character's chest without keys.
+
+    Attributes
+    ----------
+    handle : ndarray (3,)
+    pose : Pose
+        The displayed pose.
+    posed : bool
+        The pose was edited by hand since the handle last set it (Set keeps it).
+    selected_key, selected_joint, hover_joint : int or None
+    status : str
+        The last message for the user (errors included).
+    """
+
+    def __init__(self, rig, path=None, handle=None):
+        self.playback: Playback = PathRecorder()
+        self._source: HandleSource | None = None
+        self._drag: _Drag | None = None
+        self._load_state(rig, path, handle)
+        self.status = f"{self._title()}: {len(rig)} keys"
+
+    def _load_state(self, rig, path, handle) -> None:
+        self.rig = rig
+        self.path = Path(path) if path is not None else None
+        self.selected_key: int | None = None
+        self.selected_joint: int | None = None
+        self.hover_joint: int | None = None
+        self.posed = False
+        self._undo: list[_Snapshot] = []
+        self._redo: list[_Snapshot] = []
+        self._saved_revision = rig.revision
+        if handle is None:
+            handle = self._default_handle()
+        self.handle = np.asarray(handle, dtype=np.float64).reshape(3).copy()
+        self.pose = rig.skeleton.rest_pose()
+        self.evaluate()
+
+    def _default_handle(self) -> np.ndarray:
+        if len(self.rig):
+            return self.rig.keys[0].position
+        sk = self.rig.skeleton
+        pos = sk.positions(sk.rest_pose())
+        top = pos[:, 1].max()
+        return np.array([pos[0, 0] + 0.35, 0.75 * top + 0.25 * pos[0, 1], pos[0, 2] + 0.35])
+
+    def _title(self) -> str:
+        return self.path.name if self.path else (self.rig.name or self.rig.skeleton.name or "rig")
+
+    # -- state ----------------------------------------------------------------------
+    @property
+    def skeleton(self):
+        return self.rig.skeleton
+
+    @property
+    def dirty(self) -> bool:
+        """The rig has changes not yet saved."""
+        return self.rig.revision != self._saved_revision
+
+    @property
+    def handle_source(self) -> HandleSource | None:
+        return self._source
+
+    @handle_source.setter
+    def handle_source(self, source) -> None:
+        if source is not None and not isinstance(source, HandleSource):
+            if not callable(source):
+                raise TypeError("handle_source needs poll() or must be callable")
+            source = _CallableSource(source)
+        self._source = source
+
+    @property
+    def device_status(self) -> str:
+        if self._source is None:
+            return "no device (mouse only)"
+        return str(getattr(self._source, "status", type(self._source).__name__))
+
+    def evaluate(self) -> None:
+        """Set the pose from the rig at the handle (keeps a hand-edited pose without keys)."""
+        if len(self.rig):
+            self.pose = self.rig.pose_at(self.handle)
+            self.posed = False
+
+    def move_handle(self, position) -> None:
+        """Put the handle at ``position`` (3,) and let the pose follow."""
+        p = np.asarray(position, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(p)):
+            return
+        if self.posed and len(self.rig):
+            self._push()  # the hand-made pose is about to be replaced: keep it undoable
+        self.handle = p.copy()
+        self.evaluate()
+
+    def scene(self) -> Scene:
+        """What to draw now."""
+        path = self.playback.path
+        return build_scene(
+            self.rig,
+            self.handle,
+            self.pose,
+            path=path if len(path) > 1 else None,
+            selected_key=self.selected_key,
+            selected_joint=self.selected_joint,
+            hover_joint=self.hover_joint,
+        )
+
+    def update(self, dt: float) -> None:
+        """Per frame: poll the handle source, feed the recorder, follow playback."""
+        if self._source is not None and self.playback.state not in ("playing", "paused"):
+            try:
+                p = self._source.poll()
+            except PuppetError as err:
+                self.status = str(err)
+                p = None
+            if p is not None and self._drag is None:
+                self.move_handle(p)
+        shown = self.playback.update(dt, self.handle)
+        if shown is not None:
+            self.handle = np.asarray(shown, dtype=np.float64).copy()
+            self.evaluate()
+
+    # -- undo -----------------------------------------------------------------------
+    def _snapshot(self) -> _Snapshot:
+        return _Snapshot(
+            keys=[(k.position.copy(), k.pose.copy()) for k in self.rig.keys],
+            handle=self.handle.copy(),
+            pose=self.pose.copy(),
+            settings=dict(self.rig.settings),
+            posed=self.posed,
+        )
+
+    def _push(self) -> None:
+        self._undo.append(self._snapshot())
+        del self._undo[:-UNDO_LIMIT]
+        self._redo.clear()
+
+    def _restore(self, snap: _Snapshot) -> None:
+        rig = self.rig
+        current = rig.keys
+        same = len(current) == len(snap.keys) and all(
+            np.array_equal(k.position, p) and k.pose.allclose(q, atol=0) for k, (p, q) in zip(current, snap.keys)
+        )
+        if not same:
+            rig.clear()
+            for p, q in snap.keys:
+                rig.set_key(p, q)
+        for name, value in snap.settings.items():
+            if getattr(rig, name) != value:
+                setattr(rig, name, value)
+        self.handle = snap.handle.copy()
+        self.pose = snap.pose.copy()
+        self.posed = snap.posed
+        if self.selected_key is not None and self.selected_key >= len(rig):
+            self.selected_key = None
+
+    @property
+    def can_undo(self) -> bool:
+        return bool(self._undo)
+
+    @property
+    def can_redo(self) -> bool:
+        return bool(self._redo)
+
+    def undo(self) -> bool:
+        if not self._undo:
+            self.status = "nothing to undo"
+            return False
+        self._redo.append(self._snapshot())
+        self._restore(self._undo.pop())
+        self.status = "undone"
+        return True
+
+    def redo(self) -> bool:
+        if not self._redo:
+            self.status = "nothing to redo"
+            return False
+        self._undo.append(self._snapshot())
+        self._restore(self._redo.pop())
+        self.status = "redone"
+        return True
+
+    # -- keys -----------------------------------------------------------------------
+    def set_key(self) -> int:
+        """Bind the displayed pose to the handle's position (replacing a key there)."""
+        self._push()
+        i = self.rig.set_key(self.handle, self.pose)
+        self.selected_key = i
+        self.posed = False
+        self.evaluate()
+        self.status = f"key {i + 1} set at {_fmt(self.handle)}"
+        return i
+
+    def delete_key(self, i: int | None = None) -> bool:
+        """Delete key ``i`` (default the selected key)."""
+        i = self.selected_key if i is None else i
+        if i is None or not 0 <= i < len(self.rig):
+            self.status = "select a key to delete (click its yellow ball)"
+            return False
+        self._push()
+        self.rig.remove_key(i)
+        self.selected_key = None
+        if len(self.rig):
+            self.evaluate()
+        self.status = f"key {i + 1} deleted"
+        return True
+
+    def move_key(self, i: int, position) -> bool:
+        try:
+            self.rig.move_key(i, position)
+        except ValueError as err:
+            self.status = str(err)
+            return False
+        self.evaluate()
+        return True
+
+    def jump_to_key(self, i: int | None = None) -> bool:
+        """Move the handle onto key ``i`` (default the selected one) and show its pose."""
+        i = self.selected_key if i is None else i
+        if i is None or not 0 <= i < len(self.rig):
+            self.status = "select a key to jump to"
+            return False
+        key = self.rig.keys[i]
+        self.handle = key.position.copy()
+        self.pose = key.pose.copy()
+        self.posed = False
+        self.selected_key = i
+        self.status = f"at key {i + 1}"
+        return True
+
+    def select_key(self, i: int | None) -> None:
+        self.selected_key = i if i is not None and 0 <= i < len(self.rig) else None
+
+    def select_next_key(self, step: int = 1) -> None:
+        n = len(self.rig)
+        if n == 0:
+            self.selected_key = None
+            return
+        cur = self.selected_key if self.selected_key is not None else (-1 if step > 0 else 0)
+        self.selected_key = (cur + step) % n
+
+    # -- posing ---------------------------------------------------------------------
+    def set_joint_rotation(self, j: int, rotation) -> None:
+        """Set joint ``j``'s local rotation (3, 3) in the displayed pose (undoable)."""
+        self._push()
+        self._apply_rotation(j, np.asarray(rotation, dtype=np.float64))
+
+    def _apply_rotation(self, j: int, rotation: np.ndarray) -> None:
+        rots = self.pose.rotations.copy()
+        rots[j] = rotation
+        self.pose = Pose(self.pose.root, rots)
+        self.posed = True
+
+    def reset_joint(self, j: int | None = None) -> bool:
+        """Give joint ``j`` (default the selected one) its rest rotation."""
+        j = self.selected_joint if j is None else j
+        if j is None:
+            self.status = "select a joint (click a part) to reset it"
+            return False
+        self.set_joint_rotation(j, np.eye(3))
+        self.status = f"{self.skeleton.joints[j]} reset"
+        return True
+
+    def reset_pose(self) -> None:
+        """The rest pose (all rotations identity, root at its rest position)."""
+        self._push()
+        self.pose = self.skeleton.rest_pose()
+        self.posed = True
+        self.status = "pose reset to rest"
+
+    def move_root(self, position) -> None:
+        self._push()
+        self.pose = Pose(np.asarray(position, dtype=np.float64).reshape(3), self.pose.rotations)
+        self.posed = True
+
+    # -- interpolation settings -------------------------------------------------------
+    def set_setting(self, name: str, value) -> None:
+        """Change ``kernel``, ``orthonormalize`` or ``smoothing`` (undoable, refits)."""
+        if getattr(self.rig, name) == value:
+            return
+        self._push()
+        try:
+            setattr(self.rig, name, value)
+        except (ValueError, TypeError) as err:
+            self._undo.pop()
+            raise PuppetError(f"{name}: {err}") from None
+        self.evaluate()
+        self.status = f"{name} = {value}"
+
+    # -- mouse drags ------------------------------------------------------------------
+    def hover(self, x: float, y: float, camera, size) -> picking.Hit | None:
+        """Highlight the part under the cursor; returns what is there."""
+        o, d = camera.ray(x, y, size)
+        hit = picking.pick(self.scene(), o, d)
+        self.hover_joint = hit.index if hit is not None and hit.kind == "part" else None
+        return hit
+
+    def begin_drag(self, x, y, camera, size, shift: bool = False, ctrl: bool = False) -> picking.Hit | None:
+        """Start a left-button drag at pixel (x, y); None when nothing was hit.
+
+        Handle: moves in the screen-parallel plane. Shadow: in the ground-parallel
+        plane (height kept). Key: screen plane (``shift``: ground plane). Part:
+        trackball rotation of its joint about the joint's pivot (``ctrl``: spin about
+        the part's axis; ``shift``: move the root in the screen plane).
+        """
+        o, d = camera.ray(x, y, size)
+        scene = self.scene()
+        hit = picking.pick(scene, o, d)
+        cam = camera.copy()
+        drag = _Drag(kind="none", hit=hit, camera=cam, size=tuple(size), start_xy=(x, y))
+        if hit is None:
+            self.selected_joint = None
+            self._drag = None
+            return None
+        if hit.kind == "handle":
+            drag.kind, drag.plane, drag.start = "handle", picking.screen_plane(cam, hit.point), self.handle.copy()
+        elif hit.kind == "shadow":
+            drag.kind, drag.plane, drag.start = "shadow", picking.ground_plane(SHADOW_HEIGHT), self.handle.copy()
+        elif hit.kind == "key":
+            self.selected_key = hit.index
+            start = self.rig.keys[hit.index].position
+            plane = picking.ground_plane(hit.point[1]) if shift else picking.screen_plane(cam, hit.point)
+            drag.kind, drag.plane, drag.start = "key", plane, start
+        else:
+            j = hit.index
+            self.selected_joint = j
+            worlds = scene.worlds
+            drag.pose0 = self.pose.copy()
+            drag.plane = picking.screen_plane(cam, hit.point)
+            if shift:
+                drag.kind, drag.start = "root", self.pose.root.copy()
+            else:
+                parent = self.skeleton.parents[j]
+                drag.parent_rot = worlds[parent, :3, :3].copy() if parent >= 0 else np.eye(3)
+                drag.pivot = worlds[j, :3, 3].copy()
+                drag.kind = "spin" if ctrl else "rotate"
+                part = self.skeleton.parts[j]
+                axis = np.asarray(part.axis if part is not None and part.kind == "capsule" else (0, 1, 0), float)
+                if part is not None and np.linalg.norm(part.center) > 1e-6:
+                    axis = np.asarray(part.center, float)
+                drag.axis = worlds[j, :3, :3] @ (axis / np.linalg.norm(axis))
+        self._drag = drag
+        return hit
+
+    @property
+    def dragging(self) -> str | None:
+        return self._drag.kind if self._drag is not None else None
+
+    def drag_to(self, x: float, y: float) -> None:
+        """Continue the drag with the cursor at pixel (x, y)."""
+        g = self._drag
+        if g is None:
+            return
+        if not g.moved:
+            if np.hypot(x - g.start_xy[0], y - g.start_xy[1]) < CLICK_SLOP:
+                return
+            g.moved = True
+            if g.kind in ("key", "rotate", "spin", "root") or (self.posed and len(self.rig)):
+                self._push()  # one undo step per drag
+        o, d = g.camera.ray(x, y, g.size)
+        q = picking.on_plane(o, d, g.plane) if g.plane is not None else None
+        if g.kind != "spin" and (q is None or np.linalg.norm(q - o) > MAX_DRAG_DISTANCE):
+            return
+        if g.kind in ("handle", "shadow", "key", "root"):
+            delta = q - g.hit.point
+            if g.kind == "shadow":
+                delta[1] = 0.0
+            target = g.start + delta
+            if g.kind == "key":
+                self.move_key(g.hit.index, target)
+            elif g.kind == "root":
+                self.pose = Pose(target, self.pose.rotations)
+                self.posed = True
+            else:
+                self.handle = target
+                self.evaluate()
+        elif g.kind == "rotate":
+            a = g.hit.point - g.pivot
+            if np.linalg.norm(a) > TRACKBALL_RADIUS:
+                # The grabbed point follows the cursor around the pivot.
+                turn = _between(a, q - g.pivot)
+            else:
+                # Grabbed at the pivot itself: a classic trackball, the cursor's
+                # motion rolls the part about the screen axis across it.
+                delta = q - g.hit.point
+                axis = np.cross(-g.camera.forward, delta)
+                norm = np.linalg.norm(axis)
+                turn = np.eye(3) if norm < 1e-9 else from_axis_angle(axis, np.linalg.norm(delta) / TRACKBALL_RADIUS)
+            self._apply_rotation(g.hit.index, self._rotated(g, turn))
+        elif g.kind == "spin":
+            angle = (x - g.start_xy[0]) * SPIN_PER_PIXEL
+            self._apply_rotation(g.hit.index, self._rotated(g, from_axis_angle(g.axis, angle)))
+
+    @staticmethod
+    def _rotated(g: _Drag, world_delta: np.ndarray) -> np.ndarray:
+        """The joint's new local rotation after turning it by ``world_delta`` in world space."""
+        j = g.hit.index
+        p = g.parent_rot
+        return p.T @ world_delta @ p @ g.pose0.rotations[j]
+
+    def end_drag(self) -> str | None:
+        """Finish the drag; returns its kind (``"click"`` if the cursor never moved)."""
+        g, self._drag = self._drag, None
+        if g is None:
+            return None
+        if not g.moved:
+            return "click"
+        if g.kind == "key":
+            self.status = f"key {g.hit.index + 1} moved to {_fmt(self.rig.keys[g.hit.index].position)}"
+        elif g.kind in ("rotate", "spin"):
+            self.status = f"{self.skeleton.joints[g.hit.index]} posed — press Set to keep this pose at the handle"
+        return g.kind
+
+    # -- files ----------------------------------------------------------------------
+    def save(self, path=None) -> Path:
+        """Write the rig (atomically) to ``path`` or the file it came from."""
+        target = Path(path) if path else self.path
+        if target is None:
+            raise PuppetError("this rig has no file yet: give a path to save it to (e.g. my_rig.json)")
+        if target.suffix == "":
+            target = target.with_suffix(".json")
+        try:
+            self.rig.save(target)
+        except OSError as err:
+            raise PuppetError(f"{target}: cannot save ({err.strerror or err})") from None
+        self.path = target
+        self._saved_revision = self.rig.revision
+        self.status = f"saved {target}"
+        return target
+
+    def open(self, spec) -> None:
+        """Load a rig file or built-in rig name; on error the current rig is kept."""
+        from ..rigs import open_rig
+
+        rig = open_rig(str(spec))  # raises PuppetError naming the file and field
+        from ..rigs import names
+
+        path = None if str(spec) in names() else Path(spec)
+        self._drag = None
+        self._load_state(rig, path, None)
+        self.status = f"opened {spec}: {len(rig)} keys"
+
+
+def _between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation (3, 3) turning direction ``a`` onto direction ``b``."""
+    na, nb = np.linalg.norm(a), np.linalg.norm(b)
+    if na < 1e-9 or nb < 1e-9:
+        return np.eye(3)
+    a, b = a / na, b / nb
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(np.dot(a, b))
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(a, [1.0, 0.0, 0.0])
+        if np.linalg.norm(perp) < 1e-6:
+            perp = np.cross(a, [0.0, 1.0, 0.0])
+        return from_axis_angle(perp, np.pi)
+    return from_axis_angle(axis, np.arctan2(s, c))
+
+
+def _fmt(p) -> str:
+    return "(" + ", ".join(f"{v:.2f}" for v in p) + ")"
+
