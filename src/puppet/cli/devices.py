@@ -214,10 +214,14 @@ def cmd_devices(args) -> int:
             except PuppetError as err:
                 notes.append(f"{kind}: {err}")
                 continue
+            discover = getattr(module, "discover", None)
+            if discover is None:
+                notes.append(f"{kind}: driver cannot list devices")
+                continue
             try:
-                infos = module.discover()
-            except PuppetError as err:
-                notes.append(f"{kind}: {err}")
+                infos = list(discover())
+            except Exception as err:  # noqa: BLE001 - one broken driver must not hide the others
+                notes.append(f"{kind}: cannot list devices ({err})")
                 continue
             found.extend(infos)
             if not infos and hasattr(module, "status"):
