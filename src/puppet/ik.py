@@ -379,9 +379,10 @@ def _solve_one(parents, offsets, root, rot, path, k, target, max_angle, inv_w,
         jj = path[i]
         path_off[i] = root if jj == 0 else offsets[jj]
         path_rot[i] = rot[jj]
-    # Clamp far targets radially: the reachable set lies in a ball of radius `reach`
-    # about the chain's top joint, so beyond a few reaches the closest point is the
-    # same, and the arithmetic stays far from overflow.
+    # Pull far targets in radially, just outside reach: the reachable set lies in a
+    # ball of radius `reach` about the chain's top joint, so the closest point barely
+    # depends on how far out the target is. All far targets on a ray then give one
+    # pose (no drift with distance), and huge values never overflow.
     p0 = np.empty(3)
     for r in range(3):
         p0[r] = base_t[r] + base_r[r, 0] * path_off[0, 0] + base_r[r, 1] * path_off[0, 1] \
@@ -394,12 +395,14 @@ def _solve_one(parents, offsets, root, rot, path, k, target, max_angle, inv_w,
     for r in range(3):
         tgt[r] = target[r]
         big = max(big, abs(target[r] - p0[r]))
-    limit = 4.0 * reach + 1.0
-    if big > limit:
+    limit = 1.25 * reach + 1e-3
+    if big > limit / np.sqrt(3.0):
+        # Scaled by the largest component so that 1e300 does not square to inf.
         d0 = (target[0] - p0[0]) / big
         d1 = (target[1] - p0[1]) / big
         d2 = (target[2] - p0[2]) / big
-        f = limit / np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        dn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        f = limit / dn if big * dn > limit else big
         tgt[0] = p0[0] + d0 * f
         tgt[1] = p0[1] + d1 * f
         tgt[2] = p0[2] + d2 * f
