@@ -379,6 +379,8 @@ class Simulator(threading.Thread):
         self.rng = random.Random(self.faults.seed)
         self.sent: list[Expected] = []
         self.fault_count = 0
+        #: records that were sent damaged (cut, bad checksum): lost to the host
+        self.lost_records = 0
         self.commands: list[bytes] = []
         self.write_times: list[float] = []
         self.pulls = 0
@@ -507,9 +509,11 @@ class Simulator(threading.Thread):
                 self._write_record(rec, exp)
             elif fault == "cut":
                 self.fault_count += 1
+                self.lost_records += 1
                 self._write(rec[: self.rng.randrange(1, len(rec) - 1)])
             elif fault == "checksum" and isinstance(self.model, LineModel):
                 self.fault_count += 1
+                self.lost_records += 1
                 self._write(self.model.bad_checksum(rec))
             else:
                 self._write_record(rec, exp)

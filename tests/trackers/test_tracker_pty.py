@@ -1,0 +1,131 @@
+"""Every protocol over a real pty pair, opened by the real pyserial driver, at its real rate."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from puppet.devices import trackers
+from puppet.devices.trackers.simulator import Faults
+from puppet.errors import DeviceError
+
+
+def wait_for(condition, timeout=1.0):
+    """Poll ``condition`` (the simulator thread answers asynchronously)."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+CASES = [
+    # protocol, spec options, simulator stations, fault kinds, records
+    ("fastrak", {}, (1, 2, 3, 4), ("noise", "cut"), 240),
+    ("fastrak", {"format": "ascii", "units": "in"}, (1, 2), ("noise", "cut"), 240),
+    ("liberty", {"units": "cm"}, (1, 2), ("noise", "cut"), 480),
+    ("patriot", {"units": "in"}, (1, 2), ("noise", "cut"), 120),
+    ("flock", {}, (1,), ("noise", "cut"), 150),
+    ("flock", {"group": "1"}, (1, 2), ("noise", "cut"), 200),
+    ("line", {}, (1,), ("noise", "cut", "checksum"), 480),
+]
+
+
+@pytest.mark.parametrize("protocol,options,stations,kinds,records", CASES,
+                         ids=[f"{c[0]}-{'-'.join(f'{k}{v}' for k, v in c[1].items()) or 'default'}" for c in CASES])
+def test_stream_with_faults_decodes_every_intact_record(collect_samples, exact, simulator, port_path, protocol, options, stations, kinds,
+                                                        records):
+    model_options = {"group": True} if options.get("group") == "1" else None
+    sim = simulator(protocol, stations=stations, faults=Faults(rate=0.06, kinds=kinds, seed=7), limit=records,
+                    model_options=model_options)
+    device = trackers.open_spec(f"{protocol}:{port_path}", options)
+    with device:
+        got, _ = collect_samples(device, sim)
+    exact(got, sim.sent)
+    assert sim.fault_count >= 3, "the fault mix should have produced faults"
+    stats = device.stats
+    assert stats.samples == len(got)
+    # Each fault is one resync (a noise run or a cut record), separated by good records.
+    assert stats.skipped == sim.fault_count
+    assert stats.errors == 0 and stats.reconnects == 0
+    if protocol == "line":
+        # A bad-checksum line is a lost sequence number.
+        assert stats.dropped == sim.lost_records > 0
+        seqs = [s.extra["seq"] for s in got]
+        assert seqs == sorted(seqs)
+    assert {s.station for s in got} == set(stations)
+    arrivals = [s.t for s in got]
+    assert arrivals == sorted(arrivals)
+
+
+def test_fastrak_setup_and_stop_commands(collect_samples, exact, simulator, port_path):
+    sim = simulator("fastrak", stations=(1, 2, 3, 4), limit=30)
+    device = trackers.open_spec(f"fastrak:{port_path}", {"station": "1,3", "units": "cm"})
+    with device:
+        got, _ = collect_samples(device, sim)
+    wait_for(lambda: sim.commands[-1:] == [b"c"])
+    cmds = sim.commands
+    assert cmds[0] == b"c", "continuous output is stopped before set-up"
+    assert b"O1,2,11,0\r" in cmds and b"O3,2,11,0\r" in cmds and b"O2,2,11,0\r" not in cmds
+    assert b"u" in cmds and b"f" in cmds
+    assert cmds.index(b"P") < cmds.index(b"C"), "one record is asked for before continuous mode"
+    assert cmds[-1] == b"c", "closing stops continuous mode"
+    assert {s.station for s in got} == {1, 3}
+    assert device.parser.ignored > 0, "records of unselected stations are ignored, not garbage"
+    assert device.stats.skipped == 0
+
+
+def test_liberty_timestamps_become_device_time(collect_samples, exact, simulator, port_path):
+    sim = simulator("liberty", limit=60)
+    with trackers.open_spec(f"liberty:{port_path}", {}) as device:
+        got, _ = collect_samples(device, sim)
+    exact(got, sim.sent)
+    dt = np.diff([s.device_t for s in got])
+    assert np.all(dt >= 0) and dt.max() < 0.5
+    assert sim.commands[:4] == [b"c\r", b"F1\r", b"U1\r", b"O*,2,7,8,0\r"]
+    assert wait_for(lambda: sim.commands[-1:] == [b"c\r"]), sim.commands[-3:]
+
+
+@pytest.mark.parametrize("protocol", ["fastrak", "liberty", "line"])
+def test_pulled_cable_recovers_without_losing_received_samples(collect_samples, exact, simulator, port_path, protocol):
+    sim = simulator(protocol, limit=200, faults=Faults(rate=0.0, split=0.3))
+    sim.pull_after(80, down=0.4, cut=True)
+    device = trackers.open_spec(f"{protocol}:{port_path}", {"retry": "0.05"})
+    with device:
+        got, states = collect_samples(device, sim)
+        last_error = device.last_error
+    assert sim.pulls == 1
+    assert states[:3] == ["ok", "lost", "ok"], states
+    assert port_path in last_error
+    exact(got, sim.sent)
+    assert device.stats.errors == 1 and device.stats.reconnects == 1
+    # The record cut by the pull is the one skip.
+    assert device.stats.skipped == 1
+
+
+@pytest.mark.parametrize("protocol", ["fastrak", "patriot", "flock", "line"])
+def test_tracker_that_never_answers_is_a_timeout_error(simulator, port_path, protocol):
+    simulator(protocol, behaviour="silent")
+    device = trackers.open_spec(f"{protocol}:{port_path}", {"timeout": "0.4"})
+    with pytest.raises(DeviceError) as err:
+        device.open()
+    text = str(err.value)
+    assert port_path in text and protocol in text and "no answer" in text and "0.4 s" in text
+    assert "\n" not in text
+    assert not device.transport.is_open
+
+
+def test_baud_mismatch_is_reported_as_such(simulator, port_path):
+    simulator("fastrak", behaviour="garbage")
+    device = trackers.open_spec(f"fastrak:{port_path}", {"timeout": "0.4", "baud": "9600"})
+    with pytest.raises(DeviceError, match=r"received \d+ bytes but no valid fastrak-binary|baud"):
+        device.open()
+
+
+def test_missing_port_is_a_clear_error(tmp_path):
+    device = trackers.open_spec(f"liberty:{tmp_path}/ttyNONE", {})
+    with pytest.raises(DeviceError, match="Polhemus Liberty on .*ttyNONE: cannot open"):
+        device.open()
