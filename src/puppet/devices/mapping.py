@@ -375,20 +375,17 @@ class RateMapping(_CapMapping):
         A deflection is held through silence for at most this long, seconds, then the
         handle stops (a device that died mid-push does not fly the handle away);
         0 holds forever.
-    max_step : float
-        Longest interval integrated at once, seconds (a stalled process resuming).
     ramp_limit : float
         Report gaps up to this long, seconds, are integrated as a ramp between the two
         values; longer gaps are silence (the old value held).
     """
 
-    def __init__(self, gain=0.8, hold_timeout=1.0, max_step=0.25, ramp_limit=0.05, **kw) -> None:
+    def __init__(self, gain=0.8, hold_timeout=1.0, ramp_limit=0.05, **kw) -> None:
         super().__init__(**kw)
         if not gain >= 0:
             raise PuppetError(f"gain must be ≥ 0 m/s, got {gain}")
         self.gain = float(gain)
         self.hold_timeout = float(hold_timeout)
-        self.max_step = float(max_step)
         self.ramp_limit = float(ramp_limit)
         self.velocity = np.zeros(3)
         self._t: float | None = None
@@ -418,7 +415,7 @@ class RateMapping(_CapMapping):
         hold_left = math.inf
         if self.hold_timeout > 0 and self._t_report is not None:
             hold_left = max(self._t_report + self.hold_timeout - self._t, 0.0)
-        step = min(dt, self.max_step)
+        step = dt
         if v_new is not None and dt <= self.ramp_limit and hold_left >= step:
             self.handle = self._clamp(self.handle + 0.5 * (v0 + v_new) * step)
         else:
