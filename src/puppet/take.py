@@ -264,30 +264,31 @@ class TakeWriter:
         ``root`` is the character's ground placement ``[x, z, heading_rad]`` or None.
         """
         x, y, z = (float(v) for v in handle)
-        t = self._check_t(t)
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             raise ValueError(f"take sample at t={t}: handle {handle!r} is not finite")
         # Hand-formatted: a few µs per sample even at 1 kHz; 1 µm and 1 µs resolution.
-        line = f'{{"t":{t:.6f},"handle":[{x:.6f},{y:.6f},{z:.6f}]'
+        line = f',"handle":[{x:.6f},{y:.6f},{z:.6f}]'
         if root is not None:
             rx, rz, h = (float(v) for v in root)
             if not (math.isfinite(rx) and math.isfinite(rz) and math.isfinite(h)):
                 raise ValueError(f"take sample at t={t}: root {root!r} is not finite")
             line += f',"root":[{rx:.6f},{rz:.6f},{h:.6f}]'
+        t = self._check_t(t)
+        line = f'{{"t":{t:.6f}' + line
         with self._lock:
             self._ensure_open()
             self._pending.append(line + "}\n")
             self.samples += 1
 
-    def add_event(self, t: float, kind: str, **data) -> None:
+    def add_event(self, t: float, kind: str, /, **data) -> None:
         """Record an event (one of :data:`EVENT_KINDS`) with its JSON-able fields."""
         if kind not in EVENT_KINDS:
             raise ValueError(f"unknown take event {kind!r} (known: {', '.join(EVENT_KINDS)})")
         for reserved in ("t", "event"):
             if reserved in data:
                 raise ValueError(f"take event field {reserved!r} is reserved")
-        t = self._check_t(t)
-        line = _dumps({"t": round(t, 6), "event": kind, **data}) + "\n"
+        line = _dumps({"t": round(float(t), 6), "event": kind, **data}) + "\n"
+        self._check_t(t)
         with self._lock:
             self._ensure_open()
             self._pending.append(line)
