@@ -113,7 +113,7 @@ class LineParser(Parser):
         line = line.rstrip(b"\r")
         if not line:
             return None
-        if line.startswith(b"#"):
+        if line.startswith(b"#") and _START not in line:
             self.banner = line[1:].strip().decode("ascii", "replace")
             return None
         k = line.rfind(_START)
