@@ -23,6 +23,11 @@ PAPER_MAX_ITERATIONS = 10
 #: so absurd but finite input cannot overflow to inf/NaN.
 MAX_RADIUS = 1.0e6
 
+#: A column (relative to the matrix's largest entry) or a cross product of unit columns
+#: shorter than this has collapsed: normalizing it would amplify rounding noise into an
+#: arbitrary direction, so the joint counts as not converged (and falls back to polar).
+DEGENERATE = 1e-6
+
 KERNEL_LINEAR = 1  # φ(r) = r
 KERNEL_CUBIC = 3  # φ(r) = r³
 
@@ -129,7 +134,7 @@ def orthonormalize_into(m, method, scratch):
     nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
     ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
     nz = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
-    good = nx > 1e-150 and ny > 1e-150 and nz > 1e-150
+    good = nx > DEGENERATE and ny > DEGENERATE and nz > DEGENERATE
     converged = False
     if good:
         x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
@@ -151,7 +156,7 @@ def orthonormalize_into(m, method, scratch):
             nu = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
             nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
             nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
-            if not (nu > 1e-150 and nv > 1e-150 and nw > 1e-150):
+            if not (nu > DEGENERATE and nv > DEGENERATE and nw > DEGENERATE):
                 good = False
                 break
             # x = (x + u)/2, ... normalized (the halving cancels in the normalization).
@@ -161,7 +166,7 @@ def orthonormalize_into(m, method, scratch):
             nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
             ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
             nz = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
-            if not (nx > 1e-150 and ny > 1e-150 and nz > 1e-150):
+            if not (nx > DEGENERATE and ny > DEGENERATE and nz > DEGENERATE):
                 good = False
                 break
             x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx

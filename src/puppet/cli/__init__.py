@@ -20,10 +20,12 @@ from ..errors import PuppetError
 # Order is the order of ``puppet --help``.
 COMMAND_MODULES = (
     "puppet.cli.demo",
-    "puppet.cli.rig",
-    "puppet.cli.viewer",
-    "puppet.cli.devices",
+    "puppet.cli.live",
     "puppet.cli.capture",
+    "puppet.cli.viewer",
+    "puppet.cli.rig",
+    "puppet.cli.devices",
+    "puppet.cli.calibrate",
     "puppet.cli.bench",
 )
 
@@ -38,7 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"puppet {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        importlib.import_module(name).register(sub)
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as err:
+            if err.name != name:  # a real missing dependency inside the module: report it
+                raise
+            continue
+        module.register(sub)
     return parser
 
 

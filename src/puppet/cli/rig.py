@@ -1,0 +1,116 @@
+"""``puppet rig``: list, inspect, check and query rigs from the command line."""
+
+from __future__ import annotations
+
+import json
+
+from ..errors import PuppetError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("rig", help="list, inspect, check and evaluate rigs",
+                       description="Rigs are built-in names (see 'puppet rig list') or rig files (.json).")
+    rs = p.add_subparsers(dest="rig_command", metavar="ACTION", required=True)
+
+    q = rs.add_parser("list", help="built-in characters and rigs")
+    q.set_defaults(func=cmd_list)
+
+    q = rs.add_parser("info", help="keys, settings and character of a rig")
+    q.add_argument("rig", metavar="RIG")
+    q.set_defaults(func=cmd_info)
+
+    q = rs.add_parser("check", help="validate a rig file (exit 0 if good, 2 with the problem if not)")
+    q.add_argument("rig", metavar="RIG")
+    q.set_defaults(func=cmd_check)
+
+    q = rs.add_parser("pose", help="the pose at a handle position, as JSON")
+    q.add_argument("rig", metavar="RIG")
+    q.add_argument("--handle", required=True, metavar="X,Y,Z", type=parse_xyz, help="handle position, metres")
+    q.add_argument("--degrees", action="store_true", help="joint rotations as ZXY Euler angles in degrees")
+    q.set_defaults(func=cmd_pose)
+
+    q = rs.add_parser("new", help="write an empty rig for a character")
+    q.add_argument("character", help="built-in character name")
+    q.add_argument("--out", required=True, help="rig file to write")
+    q.set_defaults(func=cmd_new)
+
+
+def parse_xyz(text: str):
+    """``"x,y,z"`` → three floats (argparse type)."""
+    import argparse
+    import math
+
+    parts = text.replace(" ", "").split(",")
+    try:
+        values = [float(v) for v in parts]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers like 0,1.2,0.4, got {text!r}")
+    return values
+
+
+def cmd_list(args) -> int:
+    from .. import characters, rigs
+
+    print("characters:", ", ".join(characters.names()))
+    print("rigs:      ", ", ".join(rigs.names()))
+    return 0
+
+
+def cmd_info(args) -> int:
+    from ..rigs import open_rig
+
+    rig = open_rig(args.rig)
+    sk = rig.skeleton
+    print(f"rig {rig.name or args.rig}: character {rig.character or '(embedded) ' + sk.name}, "
+          f"{len(sk)} joints, {len(rig)} keys")
+    print("settings: " + ", ".join(f"{k}={v}" for k, v in rig.settings.items()))
+    if rig.ik is not None:
+        print(f"ik: effector {rig.ik.effector}, chain {' > '.join(rig.ik.chain)}")
+    for i, key in enumerate(rig.keys):
+        x, y, z = key.position
+        print(f"  key {i}: handle ({x:+.3f}, {y:+.3f}, {z:+.3f}) m")
+    return 0
+
+
+def cmd_check(args) -> int:
+    from ..rigs import open_rig
+
+    rig = open_rig(args.rig)
+    rig.refit()
+    print(f"{args.rig}: ok ({len(rig)} keys, {len(rig.skeleton)} joints)")
+    return 0
+
+
+def cmd_pose(args) -> int:
+    import numpy as np
+
+    from ..rigs import open_rig
+    from ..rotation import to_euler
+
+    rig = open_rig(args.rig)
+    pose = rig.pose_at(args.handle)
+    if args.degrees:
+        angles = np.degrees(to_euler(pose.rotations, "ZXY"))
+        joints = {j: [round(float(v), 3) for v in a] for j, a in zip(rig.skeleton.joints, angles)}
+    else:
+        joints = {j: np.round(r, 9).tolist() for j, r in zip(rig.skeleton.joints, pose.rotations)}
+    out = {"handle": args.handle, "root": [round(float(v), 9) for v in pose.root], "rotations": joints}
+    if rig.unconverged:
+        out["unconverged"] = list(rig.unconverged)
+    print(json.dumps(out))
+    return 0
+
+
+def cmd_new(args) -> int:
+    from .. import characters
+    from ..rig import Rig
+
+    try:
+        sk = characters.load(args.character)
+    except LookupError as err:
+        raise PuppetError(str(err)) from None
+    Rig(sk).save(args.out)
+    print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,152 @@
+"""Rig files: round trip, atomic saves, and errors that name the file and field."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from puppet import FileFormatError, Pose, Rig, characters, rigs
+
+from conftest import random_rig
+
+
+def test_round_trip_gives_identical_poses(tmp_path, wave):
+    wave.kernel = "cubic"
+    wave.smoothing = 0.01
+    path = tmp_path / "w.json"
+    wave.save(path)
+    back = Rig.load(path)
+    assert back.settings == wave.settings and len(back) == len(wave) and back.character == "humanoid"
+    xs = np.random.default_rng(3).uniform(-1, 1, (50, 3)) + [0, 1.3, 0.4]
+    np.testing.assert_array_equal(back.worlds_at(xs), wave.worlds_at(xs))
+
+
+def test_embedded_character_round_trip(tmp_path, rng):
+    rig = random_rig(rng, m=7, n=5)
+    path = tmp_path / "r.json"
+    rig.save(path)
+    data = json.loads(path.read_text())
+    assert isinstance(data["character"], dict)
+    back = Rig.load(path)
+    assert back.character is None
+    x = [0.1, 0.2, 0.3]
+    np.testing.assert_array_equal(back.world_at(x), rig.world_at(x))
+
+
+def test_save_is_atomic_and_keeps_the_old_file_on_failure(tmp_path, wave, monkeypatch):
+    path = tmp_path / "w.json"
+    wave.save(path)
+    before = path.read_text()
+    os.chmod(path, 0o640)
+    wave.remove_key(0)
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr("os.replace", boom)
+    with pytest.raises(OSError):
+        wave.save(path)
+    assert path.read_text() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["w.json"]  # no temporary left behind
+    monkeypatch.undo()
+    wave.save(path)
+    assert oct(path.stat().st_mode & 0o777) == "0o640"  # the file's mode survives a save
+    assert len(Rig.load(path)) == 5
+
+
+def _write(tmp_path, data, name="bad.json"):
+    p = tmp_path / name
+    p.write_text(data if isinstance(data, str) else json.dumps(data))
+    return p
+
+
+def good():
+    return json.loads(rigs.path("wave").read_text())
+
+
+@pytest.mark.parametrize(
+    "mutate,field,text",
+    [
+        (lambda d: d.update(format="other"), "format", "not a puppet rig"),
+        (lambda d: d.update(version=7), "version", "unsupported version 7"),
+        (lambda d: d.update(character="dragon"), "character", "unknown built-in character"),
+        (lambda d: d["keys"][3].update(position=[1, 2]), "keys[3].position", "shape (3,)"),
+        (lambda d: d["keys"][1].update(root=[0, "x", 0]), "keys[1].root", "numbers"),
+        (lambda d: d["keys"][2]["rotations"].update(tail=np.eye(3).tolist()), "keys[2].rotations.tail", "unknown joint"),
+        (lambda d: d["keys"][3]["rotations"].update(r_knee=[[1, 0, 0], [0, 0.3, 0], [0, 0, 1]]),
+         "keys[3].rotations.r_knee", "not a rotation"),
+        (lambda d: d["keys"][4]["rotations"].update(head=[[1, 0], [0, 1]]), "keys[4].rotations.head", "shape (3, 3)"),
+        (lambda d: d["keys"][5].update(position=d["keys"][0]["position"]), "keys[5].position", "same position"),
+        (lambda d: d["settings"].update(kernel="gaussian"), "settings", "unknown 'gaussian'"),
+    ],
+)
+def test_bad_rig_files_name_the_field(tmp_path, mutate, field, text):
+    data = good()
+    mutate(data)
+    path = _write(tmp_path, data)
+    with pytest.raises(FileFormatError) as err:
+        Rig.load(path)
+    msg = str(err.value)
+    assert str(path) in msg and field in msg and text in msg, msg
+    assert "\n" not in msg
+
+
+def test_not_json_names_the_line(tmp_path):
+    path = _write(tmp_path, '{"format": "puppet-rig",\n "version": 1,\n oops}')
+    with pytest.raises(FileFormatError, match=r"bad.json:3: not valid JSON"):
+        Rig.load(path)
+    with pytest.raises(FileFormatError, match="no such file"):
+        Rig.load(tmp_path / "missing.json")
+    binary = tmp_path / "bin.json"
+    binary.write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(FileFormatError, match="not a text file"):
+        Rig.load(binary)
+
+
+def test_api_errors_name_the_argument(wave):
+    with pytest.raises(ValueError, match="position: must be finite"):
+        wave.pose_at([0, np.nan, 0])
+    with pytest.raises(ValueError, match=r"position: must have shape \(3,\)"):
+        wave.world_at([0, 1])
+    with pytest.raises(ValueError, match="positions: row 1 is not finite"):
+        wave.poses_at([[0, 0, 0], [np.inf, 0, 0]])
+    with pytest.raises(ValueError, match=r"pose: rotations must have shape \(17, 3, 3\)"):
+        wave.set_key([0, 0, 0], Pose([0, 0, 0], np.eye(3)[None]))
+    bad = characters.load("humanoid").rest_pose()
+    bad.rotations[6] *= 2
+    with pytest.raises(ValueError, match=r"pose.rotations\[6\] \(l_elbow\): not a rotation"):
+        wave.set_key([0, 0, 0], bad)
+    with pytest.raises(ValueError, match="smoothing"):
+        wave.smoothing = -1
+    with pytest.raises(ValueError, match="kernel"):
+        wave.kernel = "gauss"
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "puppet", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_cli_reports_bad_rig_in_one_line(tmp_path):
+    data = good()
+    data["keys"][3]["rotations"]["l_knee"] = [[2, 0, 0], [0, 1, 0], [0, 0, 1]]
+    path = _write(tmp_path, data)
+    for cmd in (["rig", "check", str(path)], ["rig", "info", str(path)], ["rig", "pose", str(path), "--handle", "0,1,0"]):
+        r = run_cli(*cmd)
+        assert r.returncode == 2, r
+        assert "Traceback" not in r.stderr
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and "keys[3].rotations.l_knee" in lines[0] and str(path) in lines[0]
+    r = run_cli("rig", "info", "no-such-rig")
+    assert r.returncode == 2 and "built-in rigs: " in r.stderr and "Traceback" not in r.stderr
+
+
+def test_cli_pose_prints_the_rig_pose(tmp_path, wave):
+    r = run_cli("rig", "pose", "wave", "--handle", "0.1,1.4,0.5")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    pose = wave.pose_at([0.1, 1.4, 0.5])
+    np.testing.assert_allclose(out["root"], pose.root, atol=1e-8)
+    np.testing.assert_allclose(out["rotations"]["r_elbow"], pose.rotations[wave.skeleton.index("r_elbow")], atol=1e-8)

@@ -1,0 +1,86 @@
+"""puppet.rotation: the paper's orthonormalization, polar, and conversions."""
+
+import numpy as np
+import pytest
+
+from puppet.rotation import (
+    from_euler, from_quaternion, orthonormality_error, orthonormalize, quaternion_continuity, residual,
+    to_euler, to_quaternion, unwrap_euler,
+)
+
+from conftest import random_rotations
+from core.reference import paper_orthonormalize
+
+
+def blended(rng, n):
+    """Matrices like the RBF produces: weighted blends (and extrapolations) of rotations."""
+    a, b = random_rotations(rng, (n,), 1.5), random_rotations(rng, (n,), 1.5)
+    t = rng.uniform(-0.5, 1.5, size=(n, 1, 1))
+    return (1 - t) * a + t * b + rng.normal(scale=0.02, size=(n, 3, 3))
+
+
+def test_paper_method_is_the_appendix_iteration(rng):
+    mats = blended(rng, 500)
+    got, ok = orthonormalize(mats, "paper", return_converged=True)
+    ref = np.array([paper_orthonormalize(m) for m in mats])
+    good = ok
+    assert good.mean() > 0.95
+    np.testing.assert_allclose(got[good], ref[good], atol=1e-12)
+
+
+def test_paper_output_is_nearly_orthonormal(rng):
+    got, ok = orthonormalize(blended(rng, 2000), "paper", return_converged=True)
+    assert orthonormality_error(got[ok]).max() <= 1e-3
+    assert residual(got[ok]).max() < 1e-6
+    assert np.linalg.det(got).min() > 0
+
+
+def test_polar_is_the_nearest_rotation(rng):
+    mats = rng.normal(size=(1000, 3, 3))
+    got = orthonormalize(mats, "polar")
+    assert orthonormality_error(got).max() <= 1e-9
+    assert np.linalg.det(got).min() > 0
+    u, _, vt = np.linalg.svd(mats)
+    d = np.ones((1000, 3))
+    d[:, 2] = np.sign(np.linalg.det(u @ vt))
+    np.testing.assert_allclose(got, u @ (d[:, :, None] * vt), atol=1e-9)
+
+
+def test_degenerate_input_never_gives_nan():
+    mats = np.array([np.zeros((3, 3)), np.diag([1.0, 0, 0]), -np.eye(3), np.full((3, 3), 1e300),
+                     np.diag([1.0, 1.0, -1.0]), np.full((3, 3), np.nan)])
+    for method in ("paper", "polar"):
+        got, ok = orthonormalize(mats, method, return_converged=True)
+        assert np.all(np.isfinite(got)), method
+        assert np.linalg.det(got).min() > 0.99
+    assert not orthonormalize(mats, "paper", return_converged=True)[1][:3].any()
+
+
+def test_unknown_method_is_named():
+    with pytest.raises(ValueError, match="unknown method 'svd'"):
+        orthonormalize(np.eye(3), "svd")
+
+
+def test_quaternion_round_trip(rng):
+    r = random_rotations(rng, (500,))
+    q = to_quaternion(r)
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1, atol=1e-12)
+    assert np.all(q[:, 0] >= 0)
+    np.testing.assert_allclose(from_quaternion(q), r, atol=1e-10)
+    flips = quaternion_continuity(np.array([q[0], -q[0], q[0]]))
+    assert np.all(np.sum(flips[1:] * flips[:-1], axis=-1) > 0)
+
+
+@pytest.mark.parametrize("order", ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"])
+def test_euler_round_trip(rng, order):
+    r = random_rotations(rng, (300,))
+    np.testing.assert_allclose(from_euler(to_euler(r, order), order), r, atol=1e-9)
+    # gimbal lock: middle angle ±90°
+    lock = from_euler(np.array([[0.3, np.pi / 2, 0.2], [0.1, -np.pi / 2, -0.4]]), order)
+    np.testing.assert_allclose(from_euler(to_euler(lock, order), order), lock, atol=1e-6)
+
+
+def test_unwrap_euler_removes_jumps():
+    a = np.radians(np.array([[170.0, 0, 0], [179.0, 0, 0], [-179.0, 0, 0], [-170.0, 0, 0]]))
+    u = np.degrees(unwrap_euler(a))
+    assert np.abs(np.diff(u[:, 0])).max() < 10
