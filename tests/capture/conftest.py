@@ -94,3 +94,11 @@ def circle(n: int = 240, turns: float = 1.25, rate: float = 120.0):
     t = np.arange(n) / rate
     a = 2 * np.pi * turns * np.arange(n) / (n - 1)
     return t, np.stack([np.sin(a), np.full(n, 1.0), np.cos(a)], axis=1)
+
+
+@pytest.fixture
+def helpers():
+    """This module, for the builders above (a test module cannot import a conftest by name)."""
+    import sys
+
+    return sys.modules[__name__]

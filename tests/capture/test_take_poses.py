@@ -1,0 +1,140 @@
+"""Poses are computed from the trajectory, now, by the rig given: non-destructive editing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from puppet import rotation as R
+from puppet.errors import PuppetError
+from puppet.export import export
+from puppet.export.bvh import motion_matrix
+from puppet.export.frames import Frames
+from puppet.take import Take, TakeWriter
+
+
+def test_poses_are_the_rigs_poses_at_the_recorded_handles(take, rig):
+    poses = take.poses()
+    expect = rig.poses_at(take.handles)
+    np.testing.assert_allclose(poses.rotations, expect.rotations, atol=1e-12)
+    np.testing.assert_allclose(poses.root, expect.root, atol=1e-12)
+
+
+def test_editing_a_key_after_recording_changes_the_export(tmp_path, take_file, helpers):
+    take = Take.load(take_file)
+    before = take.poses(fps=30)
+    edited = take.rig.copy()
+    sk = edited.skeleton
+    i = edited.nearest_key([1.0, 1.0, 0.0])
+    edited.set_key(edited.keys[i].position, helpers.key_pose(sk, 1.0, 1.2, -0.4, 0.2))
+    edited_path = tmp_path / "edited.rig.json"
+    edited.save(edited_path)
+
+    after = take.poses(rig=edited, fps=30)
+    _, handles = take.resample(30)
+    np.testing.assert_allclose(after.rotations, edited.poses_at(handles).rotations, atol=1e-12)
+    moved = np.degrees(R.angle_between(before.rotations, after.rotations)).max()
+    assert moved > 10
+
+    # The take file itself is untouched, and re-exporting with the edited rig file shows the edit.
+    assert Take.load(take_file).poses(fps=30).allclose(before)
+    from puppet.rig import Rig
+
+    export(take, tmp_path / "orig.csv")
+    export(take, tmp_path / "edit.csv", rig=Rig.load(edited_path))
+    a = np.genfromtxt(tmp_path / "orig.csv", delimiter=",", names=True)
+    b = np.genfromtxt(tmp_path / "edit.csv", delimiter=",", names=True)
+    assert np.abs(a["upper_rx"] - b["upper_rx"]).max() > 10
+    np.testing.assert_allclose(a["handle_x"], b["handle_x"])
+
+
+def test_key_changes_during_the_take_apply_where_they_happened(tmp_path, rig, helpers):
+    t, h = helpers.sweep(120)
+    sk = rig.skeleton
+    new_pose = helpers.key_pose(sk, -1.0, 0.9, 0.2)
+    path = tmp_path / "live-edit.take.jsonl"
+    with TakeWriter(path, rig) as w:
+        for i in range(len(t)):
+            if i == 60:
+                w.key_set(t[i], len(rig), [0.0, 1.2, 0.3], new_pose)
+            if i == 90:
+                w.add_event(t[i], "settings", kernel="cubic")
+            w.add_sample(t[i], h[i])
+    take = Take.load(path)
+    h = take.handles  # as stored (to the micrometre)
+    poses = take.poses()
+    first = rig.poses_at(h[:60])
+    np.testing.assert_allclose(poses.rotations[:60], first.rotations, atol=1e-12)
+    later = rig.copy()
+    later.set_key([0.0, 1.2, 0.3], new_pose)
+    np.testing.assert_allclose(poses.rotations[60:90], later.poses_at(h[60:90]).rotations, atol=1e-12)
+    later.kernel = "cubic"
+    np.testing.assert_allclose(poses.rotations[90:], later.poses_at(h[90:]).rotations, atol=1e-12)
+    final = take.final_rig()
+    assert len(final) == len(rig) + 1 and final.kernel == "cubic"
+    # The embedded rig is the one at the start of the take.
+    assert len(take.rig) == len(rig)
+
+
+def test_bad_key_event_names_the_event(tmp_path, rig):
+    path = tmp_path / "bad-event.take.jsonl"
+    with TakeWriter(path, rig) as w:
+        w.add_sample(0.0, [0, 1, 0])
+        w.add_event(0.1, "key_removed", index=42)
+        w.add_sample(0.2, [0, 1, 0])
+    with pytest.raises(PuppetError, match=r"bad-event.take.jsonl: events\[0\] \(key_removed at t=0.1\)"):
+        Take.load(path).poses()
+
+
+def test_root_motion_places_the_character_and_its_handle(rig, helpers):
+    t, h = helpers.sweep(50)
+    roots = np.stack([np.linspace(0, 2, 50), np.linspace(0, -1, 50), np.linspace(0, 3.0, 50)], 1)
+    take = Take.from_arrays(rig, t, h, roots)
+    poses = take.poses()
+    local = rig.poses_at(h)
+    ground = np.zeros((50, 4, 4))
+    ground[:, :3, :3] = R.rot_y(roots[:, 2])
+    ground[:, :3, 3] = np.stack([roots[:, 0], np.zeros(50), roots[:, 1]], 1)
+    ground[:, 3, 3] = 1
+    sk = rig.skeleton
+    # World joints = ground placement · the rig's own world joints.
+    np.testing.assert_allclose(sk.world(poses), ground[:, None] @ sk.world(local), atol=1e-12)
+    wh = take.world_handles()
+    np.testing.assert_allclose(wh, (ground[:, :3, :3] @ h[:, :, None])[..., 0] + ground[:, :3, 3], atol=1e-12)
+
+
+def test_resampling_interpolates_and_holds_across_device_gaps(rig):
+    t = np.array([0.0, 0.1, 0.2, 1.0, 1.1])
+    h = np.array([[0, 1, 0], [1, 1, 0], [2, 1, 0], [3, 1, 0], [4, 1, 0]], float)
+    take = Take.from_arrays(rig, t, h, events=[{"t": 0.25, "event": "gap_start"}, {"t": 0.95, "event": "gap_end"}])
+    times, handles = take.resample(20)
+    assert len(times) == 23 and times[-1] == pytest.approx(1.1)
+    np.testing.assert_allclose(handles[:5, 0], [0, 0.5, 1, 1.5, 2])
+    # During the gap the handle held (as it did live), then it moves on.
+    np.testing.assert_allclose(handles[5:20, 0], 2.0)
+    np.testing.assert_allclose(handles[21:, 0], [3.5, 4.0])
+    assert take.gaps() == [(0.25, 0.95)]
+
+
+def test_heading_is_interpolated_the_short_way_round(rig):
+    t = np.array([0.0, 1.0])
+    roots = np.array([[0, 0, np.pi - 0.1], [0, 0, -np.pi + 0.1]])
+    take = Take.from_arrays(rig, t, [[0, 1, 0], [0, 1, 0]], roots)
+    _, r = take.sample_at([0.5])
+    assert abs(np.cos(r[0, 2]) - (-1.0)) < 1e-9  # through π, not through 0
+
+
+def test_frames_agree_across_formats(take):
+    f = Frames(take, 24)
+    assert len(f) == len(take.frame_times(24))
+    m = motion_matrix(f)
+    np.testing.assert_allclose(m[:, :3], f.poses.root)
+    q = f.quaternions
+    np.testing.assert_allclose(np.linalg.norm(q, axis=-1), 1.0, atol=1e-12)
+    np.testing.assert_allclose(R.from_quaternion(q), R.orthonormalize(f.poses.rotations, "polar"), atol=1e-9)
+    assert np.all(np.sum(q[1:] * q[:-1], axis=-1) >= 0)
+
+
+def test_chain_skeleton_fixture_is_valid(helpers):
+    sk = helpers.chain_skeleton()
+    assert len(sk) == 5 and sk.children(0) == [1]
