@@ -157,9 +157,9 @@ def cmd_dump(args) -> int:
         out.flush()
     finally:
         device.close()
-        _notes_after_replay(device)
-        if device.stats.skipped or device.stats.errors or device.stats.dropped:
-            _err(_stats_line(device))
+    _notes_after_replay(device)
+    if device.stats.skipped or device.stats.errors or device.stats.dropped:
+        _err(_stats_line(device))
     return 0
 
 
@@ -190,7 +190,7 @@ def cmd_log(args) -> int:
     finally:
         device.close()
         writer.close()
-        _notes_after_replay(device)
+    _notes_after_replay(device)
     _err(f"recorded {writer.count} records ({device.stats.samples} samples) to {out}; {_stats_line(device)}")
     return 0
 
