@@ -1,7 +1,122 @@
-"""Commands of this group (filled in by the issue that owns it)."""
+"""``puppet edit`` (the viewer window) and ``puppet render`` (off-screen stills)."""
 
 from __future__ import annotations
 
+import argparse
+from pathlib import Path
+
+from ..errors import PuppetError
+
 
 def register(sub) -> None:
-    pass
+    p = sub.add_parser(
+        "edit",
+        help="open the viewer: drag the handle, pose joints, set keys",
+        description=(
+            "Open a rig in the viewer window. RIG is a built-in rig name or a rig file; a .json path "
+            "that does not exist yet starts a new rig there (on --character). Press F1 in the window "
+            "for the shortcuts."
+        ),
+    )
+    p.add_argument("rig", nargs="?", metavar="RIG", help="built-in rig name or rig file (default: a new rig)")
+    p.add_argument("--character", default="humanoid", help="character of a new rig (default humanoid)")
+    p.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH", help="window size (default 1280x720)")
+    p.add_argument("--samples", type=int, default=4, help="multisampling of the window (default 4, 0 = off)")
+    p.set_defaults(func=_edit)
+
+    r = sub.add_parser(
+        "render",
+        help="render a rig to a PNG without a window (EGL, no display needed)",
+        description="Render RIG with the handle at X,Y,Z to a PNG still, off screen.",
+    )
+    r.add_argument("rig", metavar="RIG", help="built-in rig name or rig file")
+    r.add_argument("--handle", type=_vec3, default=None, metavar="X,Y,Z",
+                   help="handle position in metres (default: the first key)")
+    r.add_argument("--out", required=True, type=Path, metavar="PNG", help="output image")
+    r.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH", help="image size (default 1280x720)")
+    r.add_argument("--camera", default="frame", metavar="SPEC",
+                   help="'frame' (fit everything, default) or e.g. 'yaw=30,pitch=10,distance=4,target=0,1,0,fov=40'; "
+                        "fields left out keep their defaults (or the framed values after 'frame,')")
+    r.add_argument("--samples", type=int, default=4, help="multisampling (default 4, 0 = off)")
+    r.add_argument("--no-keys", action="store_true", help="hide the key balls")
+    r.add_argument("--no-handle", action="store_true", help="hide the handle and its shadow")
+    r.set_defaults(func=_render)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size {text!r}: expected WIDTHxHEIGHT, e.g. 1280x720") from None
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise argparse.ArgumentTypeError(f"size {text!r}: width and height must be 16..8192 pixels")
+    return w, h
+
+
+def _vec3(text: str):
+    import math
+
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected three numbers X,Y,Z in metres, e.g. 0.3,1.4,0.4")
+    return v
+
+
+def open_for_edit(spec: str | None, character: str):
+    """(rig, path) for ``puppet edit``: a built-in rig, an existing file, or a new rig."""
+    from .. import characters
+    from ..rig import Rig
+    from ..rigs import names, open_rig
+
+    if spec is None:
+        return Rig(characters.load(character)), None
+    p = Path(spec)
+    if spec not in names() and p.suffix.lower() == ".json" and not p.exists():
+        if not p.parent.exists():
+            raise PuppetError(f"{p}: folder {p.parent} does not exist")
+        return Rig(characters.load(character)), p
+    rig = open_rig(spec)
+    return rig, (None if spec in names() else p)
+
+
+def _edit(args) -> int:
+    from ..viewer.window import check_display
+
+    check_display()  # before loading anything heavy: say "no display" in one line
+    rig, path = open_for_edit(args.rig, args.character)
+    from ..viewer.window import run
+
+    return run(rig, path, size=args.size, samples=args.samples)
+
+
+def _render(args) -> int:
+    from ..rigs import open_rig
+    from ..viewer.camera import Camera
+    from ..viewer.editor import Editor
+    from ..viewer.renderer import OffscreenRenderer, save_png
+
+    if not args.out.parent.exists():
+        raise PuppetError(f"--out {args.out}: folder {args.out.parent} does not exist")
+    rig = open_rig(args.rig)
+    editor = Editor(rig, handle=args.handle)
+    scene = editor.scene()
+    scene.show_keys = not args.no_keys
+    if args.no_handle:
+        scene.handle = None
+    w, h = args.size
+    spec = args.camera.strip()
+    if spec == "frame" or spec.startswith("frame,"):
+        camera = Camera().frame_all(scene.bounds_points(), aspect=w / h)
+        spec = spec[len("frame"):].lstrip(",")
+        if spec:
+            camera = Camera.parse(spec, base=camera)
+    else:
+        camera = Camera.parse(spec)
+    renderer = OffscreenRenderer((w, h), samples=args.samples)
+    image = renderer.render_scene(scene, camera)
+    save_png(image, args.out)
+    print(f"wrote {args.out} ({w}x{h}, handle {', '.join(f'{v:.3f}' for v in editor.handle)}, camera {camera.to_string()})")
+    return 0

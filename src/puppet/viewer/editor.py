@@ -156,7 +156,10 @@ class PathRecorder:
             self.state = "paused"
 
     def seek(self, t: float) -> None:
+        """Jump to ``t`` seconds; scrubbing a stopped recording shows it (paused)."""
         self._t = float(np.clip(t, 0.0, self.duration))
+        if self.state == "idle" and self._times:
+            self.state = "paused"
 
     def sample(self, t: float) -> np.ndarray:
         """The recorded handle at time ``t`` seconds (clamped), shape (3,)."""
@@ -241,7 +244,7 @@ class Editor:
         self._source: HandleSource | None = None
         self._drag: _Drag | None = None
         self._load_state(rig, path, handle)
-        self.status = f"{self._title()}: {len(rig)} keys"
+        self.status = "F1 shows the mouse and keyboard shortcuts"
 
     def _load_state(self, rig, path, handle) -> None:
         self.rig = rig
@@ -271,6 +274,20 @@ class Editor:
         return self.path.name if self.path else (self.rig.name or self.rig.skeleton.name or "rig")
 
     # -- state ----------------------------------------------------------------------
+    @property
+    def status(self) -> str:
+        return self._status
+
+    @status.setter
+    def status(self, text: str) -> None:
+        self._status = str(text)
+        self.status_error = False
+
+    def fail(self, text: str) -> None:
+        """Report something the user asked for that could not be done."""
+        self._status = str(text)
+        self.status_error = True
+
     @property
     def skeleton(self):
         return self.rig.skeleton
@@ -333,7 +350,7 @@ class Editor:
             try:
                 p = self._source.poll()
             except PuppetError as err:
-                self.status = str(err)
+                self.fail(str(err))
                 p = None
             if p is not None and self._drag is None:
                 self.move_handle(p)
@@ -386,7 +403,7 @@ class Editor:
 
     def undo(self) -> bool:
         if not self._undo:
-            self.status = "nothing to undo"
+            self.fail("nothing to undo")
             return False
         self._redo.append(self._snapshot())
         self._restore(self._undo.pop())
@@ -395,7 +412,7 @@ class Editor:
 
     def redo(self) -> bool:
         if not self._redo:
-            self.status = "nothing to redo"
+            self.fail("nothing to redo")
             return False
         self._undo.append(self._snapshot())
         self._restore(self._redo.pop())
@@ -417,7 +434,7 @@ class Editor:
         """Delete key ``i`` (default the selected key)."""
         i = self.selected_key if i is None else i
         if i is None or not 0 <= i < len(self.rig):
-            self.status = "select a key to delete (click its yellow ball)"
+            self.fail("select a key to delete (click its yellow ball)")
             return False
         self._push()
         self.rig.remove_key(i)
@@ -431,7 +448,7 @@ class Editor:
         try:
             self.rig.move_key(i, position)
         except ValueError as err:
-            self.status = str(err)
+            self.fail(str(err))
             return False
         self.evaluate()
         return True
@@ -440,7 +457,7 @@ class Editor:
         """Move the handle onto key ``i`` (default the selected one) and show its pose."""
         i = self.selected_key if i is None else i
         if i is None or not 0 <= i < len(self.rig):
-            self.status = "select a key to jump to"
+            self.fail("select a key to jump to")
             return False
         key = self.rig.keys[i]
         self.handle = key.position.copy()
@@ -477,7 +494,7 @@ class Editor:
         """Give joint ``j`` (default the selected one) its rest rotation."""
         j = self.selected_joint if j is None else j
         if j is None:
-            self.status = "select a joint (click a part) to reset it"
+            self.fail("select a joint (click a part) to reset it")
             return False
         self.set_joint_rotation(j, np.eye(3))
         self.status = f"{self.skeleton.joints[j]} reset"

@@ -204,13 +204,17 @@ class Renderer:
         return ranges
 
     # -- drawing ------------------------------------------------------------------
-    def draw(self, scene: Scene, camera: Camera, size: tuple[int, int], clear: bool = True) -> None:
-        """Draw ``scene`` seen by ``camera`` into the current framebuffer's viewport ``size`` (w, h)."""
+    def draw(self, scene: Scene, camera: Camera, size: tuple[int, int], offset=(0, 0), clear: bool = True) -> None:
+        """Draw ``scene`` seen by ``camera`` into the current framebuffer.
+
+        ``size`` (w, h) is the view's size and ``offset`` (x, y) its lower-left corner,
+        framebuffer pixels. ``clear`` clears the whole framebuffer first.
+        """
         ctx, mgl = self.ctx, self._mgl
         w, h = int(size[0]), int(size[1])
-        ctx.viewport = (0, 0, w, h)
         if clear:
             ctx.clear(*BACKGROUND, 1.0, depth=1.0)
+        ctx.viewport = (int(offset[0]), int(offset[1]), w, h)
         vp = _mat(camera.view_projection((w, h)))
         eye = tuple(float(v) for v in camera.eye)
         center = scene.worlds[0, :3, 3]

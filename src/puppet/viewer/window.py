@@ -1,0 +1,510 @@
+"""The viewer window (``puppet edit``): glfw + moderngl, input turned into editor calls.
+
+The OpenGL context comes from glfw through **EGL** (not GLX), so the same process
+can also use EGL off-screen contexts (mixing GLX windows with EGL crashes X), and
+moderngl attaches to it with a loader built on ``glfw.get_proc_address``.
+
+Mouse: left-drag the pink handle (screen plane), its shadow (ground plane), a
+yellow key (screen plane; Shift: ground plane) or a part (rotate its joint; Ctrl:
+spin; Shift: move the root). Left-drag on empty space or right-drag orbits,
+middle-drag (or Shift+right) pans, the wheel zooms. Keys: see :data:`SHORTCUTS`
+(F1 shows them in the window).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+from typing import Callable
+
+# The imgui-bundle backend draws through PyOpenGL, which must talk to the same EGL
+# context as glfw; this has to be set before PyOpenGL is first imported.
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
+
+import numpy as np  # noqa: E402
+
+from ..errors import PuppetError  # noqa: E402
+from .camera import Camera  # noqa: E402
+from .editor import KERNELS, ORTHONORMALIZATIONS, Editor  # noqa: E402
+
+ORBIT_DEG_PER_PIXEL = 0.4
+ARROW_ORBIT_DEG = 5.0
+
+
+def check_display() -> None:
+    """Raise a one-line :class:`PuppetError` when there is no display to open a window on."""
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise PuppetError(
+            "puppet edit: no display (DISPLAY is not set), so no window can open; "
+            "for images without a window use: puppet render RIG --handle X,Y,Z --out frame.png"
+        )
+
+
+@dataclass(frozen=True)
+class Shortcut:
+    """A keyboard shortcut: glfw key name (e.g. ``"S"``, ``"DELETE"``), modifiers, action."""
+
+    key: str
+    label: str
+    action: str
+    description: str
+    ctrl: bool = False
+    shift: bool = False
+
+
+# One table drives the key handling, the help overlay and the button tooltips.
+SHORTCUTS: tuple[Shortcut, ...] = (
+    Shortcut("S", "S", "set_key", "Set: key at the handle with the current pose"),
+    Shortcut("DELETE", "Del", "delete_key", "Delete the selected key"),
+    Shortcut("BACKSPACE", "Backspace", "delete_key", "Delete the selected key"),
+    Shortcut("J", "J", "jump_to_key", "Jump handle and pose to the selected key"),
+    Shortcut("TAB", "Tab", "next_key", "Select the next key"),
+    Shortcut("TAB", "Shift+Tab", "previous_key", "Select the previous key", shift=True),
+    Shortcut("R", "R", "record", "Record the handle's path / stop recording"),
+    Shortcut("SPACE", "Space", "play", "Play / pause the recorded path"),
+    Shortcut("PERIOD", ".", "stop", "Stop recording or playback"),
+    Shortcut("L", "L", "toggle_loop", "Loop playback on / off"),
+    Shortcut("Z", "Ctrl+Z", "undo", "Undo", ctrl=True),
+    Shortcut("Y", "Ctrl+Y", "redo", "Redo", ctrl=True),
+    Shortcut("Z", "Ctrl+Shift+Z", "redo", "Redo", ctrl=True, shift=True),
+    Shortcut("S", "Ctrl+S", "save", "Save the rig", ctrl=True),
+    Shortcut("O", "Ctrl+O", "open", "Open the rig named in the file field", ctrl=True),
+    Shortcut("F", "F", "frame_all", "Frame everything"),
+    Shortcut("HOME", "Home", "reset_pose", "Reset the pose to rest"),
+    Shortcut("0", "0", "reset_joint", "Reset the selected joint"),
+    Shortcut("K", "K", "cycle_kernel", "Kernel: linear / cubic"),
+    Shortcut("O", "O", "cycle_orthonormalize", "Orthonormalization: paper / polar"),
+    Shortcut("ESCAPE", "Esc", "deselect", "Clear the selection"),
+    Shortcut("LEFT", "Left/Right", "orbit_left", "Orbit the camera"),
+    Shortcut("RIGHT", "", "orbit_right", ""),
+    Shortcut("UP", "Up/Down", "orbit_up", "Tilt the camera"),
+    Shortcut("DOWN", "", "orbit_down", ""),
+    Shortcut("F1", "F1 / H", "toggle_help", "Show / hide this help"),
+    Shortcut("H", "", "toggle_help", ""),
+    Shortcut("Q", "Ctrl+Q", "quit", "Quit (asks about unsaved changes)", ctrl=True),
+)
+
+MOUSE_HELP: tuple[tuple[str, str], ...] = (
+    ("Drag handle", "move it parallel to the screen"),
+    ("Drag shadow", "move it parallel to the ground"),
+    ("Drag key", "move the key (Shift: along the ground)"),
+    ("Drag part", "rotate its joint (Ctrl: spin, Shift: move root)"),
+    ("Drag empty / right", "orbit the camera"),
+    ("Middle / Shift+right", "pan"),
+    ("Wheel", "zoom"),
+)
+
+
+class _GlfwLoader:
+    """moderngl's loader interface over ``glfw.get_proc_address`` (the current EGL context)."""
+
+    def __init__(self, glfw):
+        self._glfw = glfw
+
+    def load_opengl_function(self, name: str) -> int:
+        return self._glfw.get_proc_address(name) or 0
+
+    def release(self) -> None:
+        pass
+
+
+class ViewerWindow:
+    """A glfw window showing an :class:`Editor`, with the imgui panel.
+
+    Parameters
+    ----------
+    editor : Editor
+    size : (int, int)
+        Window size in screen coordinates.
+    samples : int
+        Multisampling of the window's framebuffer.
+    visible : bool
+        False for tests (the window exists but is not shown).
+    gui : bool
+        Draw the imgui panel (and route input to it first).
+
+    Call :meth:`run` for the main loop, or :meth:`frame` per frame when embedding
+    (the live-capture session sets ``editor.handle_source`` / ``editor.playback``
+    and calls :meth:`run` the same way).
+    """
+
+    def __init__(self, editor: Editor, size=(1280, 720), samples: int = 4, visible: bool = True,
+                 gui: bool = True, title: str = "puppet"):
+        import glfw
+        import moderngl
+
+        check_display()
+        self.glfw = glfw
+        self.editor = editor
+        if not glfw.init():
+            desc = glfw.get_error()[1] if hasattr(glfw, "get_error") else None
+            raise PuppetError(
+                f"puppet edit: cannot open the display {os.environ.get('DISPLAY', '')!r}"
+                f"{f' ({desc.decode() if isinstance(desc, bytes) else desc})' if desc else ''}; "
+                "for images without a window use: puppet render RIG --handle X,Y,Z --out frame.png"
+            )
+        self.window = self._create_window(size, samples, visible, title)
+        glfw.make_context_current(self.window)
+        glfw.swap_interval(1 if visible else 0)
+        moderngl.init_context(_GlfwLoader(glfw))
+        self.ctx = moderngl.get_context()
+        from .renderer import Renderer
+
+        self.renderer = Renderer(self.ctx)
+        self.camera = Camera()
+        self.show_help = False
+        self.should_quit = False
+        self._mouse: dict = {"button": None, "last": (0.0, 0.0), "mode": None}
+        self._time = glfw.get_time()
+        self.frame_time = 0.0
+        self.panel = None
+        if gui:
+            from .gui import Panel
+
+            self.panel = Panel(self)
+        self.frame_all()
+        self._install_callbacks()
+
+    # -- setup ------------------------------------------------------------------------
+    def _create_window(self, size, samples, visible, title):
+        glfw = self.glfw
+        glfw.default_window_hints()
+        glfw.window_hint(glfw.CONTEXT_CREATION_API, glfw.EGL_CONTEXT_API)
+        glfw.window_hint(glfw.CONTEXT_VERSION_MAJOR, 3)
+        glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
+        glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
+        glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
+        glfw.window_hint(glfw.SAMPLES, max(int(samples), 0))
+        glfw.window_hint(glfw.VISIBLE, bool(visible))
+        win = glfw.create_window(int(size[0]), int(size[1]), title, None, None)
+        if win:
+            return win
+        found = self._probe_version()
+        glfw.terminate()
+        raise PuppetError(
+            f"puppet edit: OpenGL 3.3 core is needed, but the display offers {found}; "
+            "update the graphics driver or Mesa, or use puppet render (off-screen)"
+        )
+
+    def _probe_version(self) -> str:
+        """Describe what OpenGL a plain window gets (for the error message)."""
+        glfw = self.glfw
+        glfw.default_window_hints()
+        glfw.window_hint(glfw.CONTEXT_CREATION_API, glfw.EGL_CONTEXT_API)
+        glfw.window_hint(glfw.VISIBLE, False)
+        win = glfw.create_window(64, 64, "probe", None, None)
+        if not win:
+            return "no OpenGL context at all"
+        try:
+            major = glfw.get_window_attrib(win, glfw.CONTEXT_VERSION_MAJOR)
+            minor = glfw.get_window_attrib(win, glfw.CONTEXT_VERSION_MINOR)
+            return f"OpenGL {major}.{minor}"
+        finally:
+            glfw.destroy_window(win)
+
+    def _install_callbacks(self) -> None:
+        glfw, w = self.glfw, self.window
+        glfw.set_mouse_button_callback(w, self.on_mouse_button)
+        glfw.set_cursor_pos_callback(w, self.on_cursor_pos)
+        glfw.set_scroll_callback(w, self.on_scroll)
+        glfw.set_key_callback(w, self.on_key)
+        glfw.set_char_callback(w, self.on_char)
+        glfw.set_window_close_callback(w, self.on_close)
+
+    # -- geometry -----------------------------------------------------------------------
+    @property
+    def size(self) -> tuple[int, int]:
+        """Window size in screen coordinates (the cursor's units)."""
+        w, h = self.glfw.get_window_size(self.window)
+        return max(w, 1), max(h, 1)
+
+    @property
+    def framebuffer_size(self) -> tuple[int, int]:
+        w, h = self.glfw.get_framebuffer_size(self.window)
+        return max(w, 1), max(h, 1)
+
+    @property
+    def view_rect(self) -> tuple[int, int, int, int]:
+        """The 3D view beside the panel: (x, y, w, h) in screen coordinates, y down."""
+        from .gui import PANEL_WIDTH
+
+        w, h = self.size
+        x0 = min(PANEL_WIDTH, w - 1) if self.panel is not None else 0
+        return x0, 0, w - x0, h
+
+    @property
+    def view_size(self) -> tuple[int, int]:
+        return self.view_rect[2:]
+
+    def to_view(self, x: float, y: float) -> tuple[float, float]:
+        """Window cursor coordinates → coordinates in the 3D view (what the camera uses)."""
+        x0, y0, _, _ = self.view_rect
+        return x - x0, y - y0
+
+    def frame_all(self) -> None:
+        w, h = self.view_size
+        self.camera.frame_all(self.editor.scene().bounds_points(), aspect=w / h)
+
+    # -- input --------------------------------------------------------------------------
+    def _gui_wants_mouse(self) -> bool:
+        return self.panel is not None and self.panel.wants_mouse()
+
+    def _gui_wants_keyboard(self) -> bool:
+        return self.panel is not None and self.panel.wants_keyboard()
+
+    def on_mouse_button(self, window, button, action, mods) -> None:
+        glfw = self.glfw
+        if self.panel is not None:
+            self.panel.impl.mouse_button_callback(window, button, action, mods)
+        x, y = self.to_view(*glfw.get_cursor_pos(self.window))
+        if action == glfw.PRESS:
+            if self._gui_wants_mouse() or self._mouse["button"] is not None:
+                return
+            shift, ctrl = bool(mods & glfw.MOD_SHIFT), bool(mods & glfw.MOD_CONTROL)
+            mode = None
+            if button == glfw.MOUSE_BUTTON_LEFT:
+                hit = self.editor.begin_drag(x, y, self.camera, self.view_size, shift=shift, ctrl=ctrl)
+                mode = "edit" if hit is not None else "orbit"
+            elif button == glfw.MOUSE_BUTTON_RIGHT:
+                mode = "pan" if shift else "orbit"
+            elif button == glfw.MOUSE_BUTTON_MIDDLE:
+                mode = "pan"
+            self._mouse.update(button=button, last=(x, y), mode=mode)
+        elif action == glfw.RELEASE and button == self._mouse["button"]:
+            if self._mouse["mode"] == "edit":
+                self.editor.end_drag()
+            self._mouse.update(button=None, mode=None)
+
+    def on_cursor_pos(self, window, x, y) -> None:
+        if self.panel is not None:
+            self.panel.impl.io.add_mouse_pos_event(x, y)
+        x, y = self.to_view(x, y)
+        mode = self._mouse["mode"]
+        lx, ly = self._mouse["last"]
+        self._mouse["last"] = (x, y)
+        if mode == "edit":
+            self.editor.drag_to(x, y)
+        elif mode == "orbit":
+            self.camera.orbit(-(x - lx) * ORBIT_DEG_PER_PIXEL, (y - ly) * ORBIT_DEG_PER_PIXEL)
+        elif mode == "pan":
+            self.camera.pan(x - lx, y - ly, self.view_size)
+        elif not self._gui_wants_mouse() and x >= 0:
+            self.editor.hover(x, y, self.camera, self.view_size)
+
+    def on_scroll(self, window, dx, dy) -> None:
+        if self.panel is not None:
+            self.panel.impl.scroll_callback(window, dx, dy)
+            if self._gui_wants_mouse():
+                return
+        self.camera.zoom(dy)
+
+    def on_char(self, window, char) -> None:
+        if self.panel is not None:
+            self.panel.impl.char_callback(window, char)
+
+    def on_key(self, window, key, scancode, action, mods) -> None:
+        glfw = self.glfw
+        if self.panel is not None:
+            self.panel.impl.keyboard_callback(window, key, scancode, action, mods)
+            if self._gui_wants_keyboard():
+                return
+        if action not in (glfw.PRESS, glfw.REPEAT):
+            return
+        ctrl, shift = bool(mods & glfw.MOD_CONTROL), bool(mods & glfw.MOD_SHIFT)
+        for s in SHORTCUTS:
+            if getattr(glfw, f"KEY_{s.key}") == key and s.ctrl == ctrl and s.shift == shift:
+                self.do(s.action)
+                return
+
+    def on_close(self, window) -> None:
+        """Closing with unsaved changes asks first (in the panel)."""
+        if self.editor.dirty and self.panel is not None and not self.should_quit:
+            self.glfw.set_window_should_close(self.window, False)
+            self.panel.ask_quit()
+        else:
+            self.should_quit = True
+
+    # -- actions (buttons and shortcuts) ----------------------------------------------
+    def do(self, action: str) -> None:
+        """Run the named action; user errors go to the status line, never a crash."""
+        fn: Callable[[], object] = getattr(self, f"action_{action}")
+        try:
+            fn()
+        except PuppetError as err:
+            self.editor.fail(str(err))
+
+    def action_set_key(self):
+        self.editor.set_key()
+
+    def action_delete_key(self):
+        self.editor.delete_key()
+
+    def action_jump_to_key(self):
+        self.editor.jump_to_key()
+
+    def action_next_key(self):
+        self.editor.select_next_key(1)
+
+    def action_previous_key(self):
+        self.editor.select_next_key(-1)
+
+    def action_record(self):
+        pb = self.editor.playback
+        if pb.state == "recording":
+            pb.stop()
+            self.editor.status = f"recorded {pb.duration:.1f} s"
+        else:
+            pb.record()
+            self.editor.status = "recording the handle — press R or Stop to finish"
+
+    def action_play(self):
+        pb = self.editor.playback
+        if pb.state == "playing":
+            pb.pause()
+        else:
+            if pb.state == "recording":
+                pb.stop()
+            pb.play()
+
+    def action_stop(self):
+        self.editor.playback.stop()
+
+    def action_toggle_loop(self):
+        pb = self.editor.playback
+        pb.loop = not pb.loop
+
+    def action_undo(self):
+        self.editor.undo()
+
+    def action_redo(self):
+        self.editor.redo()
+
+    def action_save(self):
+        path = self.panel.file_path if self.panel is not None and self.panel.file_path else None
+        if self.editor.path is not None and (path is None or path == str(self.editor.path)):
+            path = None
+        self.editor.save(path)
+
+    def action_open(self):
+        if self.panel is None or not self.panel.file_path:
+            raise PuppetError("type a rig file or built-in rig name in the file field, then Open")
+        if self.editor.dirty and not self.panel.confirm_discard():
+            return
+        self.editor.open(self.panel.file_path)
+        self.frame_all()
+
+    def action_frame_all(self):
+        self.frame_all()
+
+    def action_reset_pose(self):
+        self.editor.reset_pose()
+
+    def action_reset_joint(self):
+        self.editor.reset_joint()
+
+    def action_cycle_kernel(self):
+        k = self.editor.rig.kernel
+        self.editor.set_setting("kernel", KERNELS[(KERNELS.index(k) + 1) % len(KERNELS)] if k in KERNELS else KERNELS[0])
+
+    def action_cycle_orthonormalize(self):
+        m = self.editor.rig.orthonormalize
+        opts = ORTHONORMALIZATIONS
+        self.editor.set_setting("orthonormalize", opts[(opts.index(m) + 1) % len(opts)] if m in opts else opts[0])
+
+    def action_deselect(self):
+        self.editor.selected_key = self.editor.selected_joint = None
+
+    def action_orbit_left(self):
+        self.camera.orbit(-ARROW_ORBIT_DEG, 0)
+
+    def action_orbit_right(self):
+        self.camera.orbit(ARROW_ORBIT_DEG, 0)
+
+    def action_orbit_up(self):
+        self.camera.orbit(0, ARROW_ORBIT_DEG)
+
+    def action_orbit_down(self):
+        self.camera.orbit(0, -ARROW_ORBIT_DEG)
+
+    def action_toggle_help(self):
+        self.show_help = not self.show_help
+
+    def action_quit(self):
+        self.glfw.set_window_should_close(self.window, True)
+        self.on_close(self.window)
+
+    # -- frames -------------------------------------------------------------------------
+    def frame(self, dt: float | None = None, target=None) -> None:
+        """Advance ``dt`` seconds (default: real time), draw, and show the frame.
+
+        ``target`` (a moderngl framebuffer) draws there instead of the screen and does
+        not swap (used by :meth:`capture`).
+        """
+        glfw = self.glfw
+        glfw.make_context_current(self.window)
+        now = glfw.get_time()
+        if dt is None:
+            dt = min(now - self._time, 0.25)
+        self._time = now
+        self.editor.update(dt)
+        fb = target if target is not None else self.ctx.screen
+        fb.use()
+        # The view's rectangle in framebuffer pixels (HiDPI: framebuffer ≠ window size).
+        fw, fh = fb.size if target is not None else self.framebuffer_size
+        ww, wh = self.size
+        sx, sy = fw / ww, fh / wh
+        vx, vy, vw, vh = self.view_rect
+        self.renderer.draw(self.editor.scene(), self.camera, (round(vw * sx), round(vh * sy)),
+                           offset=(round(vx * sx), round((wh - vy - vh) * sy)))
+        if self.panel is not None:
+            self.panel.draw()
+        if target is None:
+            glfw.swap_buffers(self.window)
+        self.frame_time = glfw.get_time() - now
+
+    def capture(self) -> np.ndarray:
+        """Draw one frame (scene and panel) off screen and return it, ``(H, W, 3) uint8``."""
+        w, h = self.framebuffer_size
+        fbo = self.ctx.simple_framebuffer((w, h), components=3)
+        try:
+            self.frame(0.0, target=fbo)
+            data = fbo.read(components=3, alignment=1)
+        finally:
+            fbo.release()
+        return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
+
+    def run(self) -> int:
+        """The main loop; returns 0 when the window closed."""
+        glfw = self.glfw
+        while not self.should_quit:
+            glfw.poll_events()
+            if glfw.window_should_close(self.window):
+                self.on_close(self.window)
+                if not self.should_quit:
+                    continue
+                break
+            self.frame()
+        return 0
+
+    def close(self) -> None:
+        glfw = self.glfw
+        if self.panel is not None:
+            self.panel.shutdown()
+            self.panel = None
+        self.renderer.release()
+        if self.window is not None:
+            glfw.destroy_window(self.window)
+            self.window = None
+
+
+def run(rig, path=None, size=(1280, 720), samples: int = 4) -> int:
+    """Open the window for ``rig`` (from file ``path`` or a built-in) and run until closed."""
+    editor = Editor(rig, path)
+    window = ViewerWindow(editor, size=size, samples=samples,
+                          title=f"puppet — {path.name if path else (rig.name or rig.skeleton.name)}")
+    try:
+        return window.run()
+    finally:
+        window.close()
+        window.glfw.terminate()
