@@ -147,12 +147,14 @@ class _Settings:
             self.dtr = False
 
     def header(self) -> dict:
-        """Driver fields for a device-log header (what ``parser_for`` needs back)."""
+        """Driver fields for a device-log header (what ``parser_for`` needs back).
+
+        The FASTRAK output format is not among them: it is part of the protocol
+        name (``fastrak-binary``), and ``format`` is the log's own field.
+        """
         out = {"baud": self.baud, "station": list(self.stations) if self.stations else "all"}
         if self.protocol in ("fastrak", "liberty", "patriot"):
             out["units"] = self.units
-        if self.protocol == "fastrak":
-            out["format"] = self.format
         if self.protocol == "flock":
             out["range"] = self.range
             out["group"] = self.group
@@ -229,7 +231,8 @@ def parser_for(header: dict, options: dict) -> Parser:
         merged["format"] = name.split("-", 1)[1]
     if name == "flock-group":
         merged["group"] = "1"
-    for key in ("units", "format", "range", "group", "station"):
+    # (The FASTRAK output format is in the protocol name: "format" is the log's own.)
+    for key in ("units", "range", "group", "station"):
         if key in header and key in OPTIONS[protocol]:
             value = header[key]
             if isinstance(value, list):
