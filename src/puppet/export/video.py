@@ -75,7 +75,7 @@ def _renderer_and_camera(frames: Frames, size, samples, camera):
     renderer = OffscreenRenderer(size, samples=samples)
     if camera is None:
         camera = Camera()
-        camera.frame_all(bounds(frames), aspect=size[0] / size[1])
+        camera.frame_all(bounds(frames), aspect=size[0] / size[1], margin=1.0)
     return renderer, camera
 
 
