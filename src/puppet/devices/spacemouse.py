@@ -70,6 +70,7 @@ NOT_SIX_DOF = {
 
 PROTOCOLS = {"split": "spacemouse-split", "combined": "spacemouse-combined", "unknown": "spacemouse-hid"}
 
+_INV_SCALE = 1.0 / FULL_SCALE
 _T3 = struct.Struct("<hhh")
 _T6 = struct.Struct("<hhhhhh")
 
@@ -107,6 +108,7 @@ class SpaceMouseParser(Parser):
         super().__init__()
         self.protocol = protocol
         self.axes = np.zeros(6)
+        self._values = [0.0] * 6
         self.buttons: tuple[int, ...] = ()
         self.battery: int | None = None
 
@@ -120,37 +122,23 @@ class SpaceMouseParser(Parser):
         if n == 0:
             return self._skip()
         rid = data[0]
-        if rid == 1:
-            if n >= 13:
+        if rid == 1 or rid == 2:
+            if n >= 13 and rid == 1:
                 raw = _T6.unpack_from(data, 1)
-                if max(raw) > GARBAGE_LIMIT or min(raw) < -GARBAGE_LIMIT:
-                    return self._skip()
-                axes = np.array(raw, dtype=float)
-                axes *= 1.0 / FULL_SCALE
-                np.clip(axes, -1.0, 1.0, out=axes)
-                self.axes = axes
+                first = 0
             elif n >= 7:
                 raw = _T3.unpack_from(data, 1)
-                if max(raw) > GARBAGE_LIMIT or min(raw) < -GARBAGE_LIMIT:
-                    return self._skip()
-                axes = self.axes.copy()
-                axes[:3] = raw
-                axes[:3] *= 1.0 / FULL_SCALE
-                np.clip(axes[:3], -1.0, 1.0, out=axes[:3])
-                self.axes = axes
+                first = 0 if rid == 1 else 3
             else:
                 return self._skip()
-        elif rid == 2:
-            if n < 7:
-                return self._skip()
-            raw = _T3.unpack_from(data, 1)
             if max(raw) > GARBAGE_LIMIT or min(raw) < -GARBAGE_LIMIT:
                 return self._skip()
-            axes = self.axes.copy()
-            axes[3:] = raw
-            axes[3:] *= 1.0 / FULL_SCALE
-            np.clip(axes[3:], -1.0, 1.0, out=axes[3:])
-            self.axes = axes
+            values = self._values
+            for i, v in enumerate(raw, first):
+                v *= _INV_SCALE
+                values[i] = 1.0 if v > 1.0 else -1.0 if v < -1.0 else v
+            # A new array per sample: samples handed out earlier never change.
+            self.axes = np.array(values)
         elif rid == 3:
             if n < 2:
                 return self._skip()
@@ -163,7 +151,6 @@ class SpaceMouseParser(Parser):
             return []
         else:
             return self._skip()
-        # self.axes is replaced, never mutated, so samples can share it safely.
         return [Sample(t=chunk.t, kind="spacemouse", axes=self.axes, buttons=self.buttons)]
 
 
