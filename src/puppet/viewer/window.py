@@ -156,6 +156,7 @@ class ViewerWindow:
         self.show_help = False
         self.should_quit = False
         self._mouse: dict = {"button": None, "last": (0.0, 0.0), "mode": None}
+        self._cursor = tuple(float(v) for v in glfw.get_cursor_pos(self.window))
         self._time = glfw.get_time()
         self.frame_time = 0.0
         self.panel = None
@@ -257,7 +258,9 @@ class ViewerWindow:
         glfw = self.glfw
         if self.panel is not None:
             self.panel.impl.mouse_button_callback(window, button, action, mods)
-        x, y = self.to_view(*glfw.get_cursor_pos(self.window))
+        # The last reported cursor position, not a fresh query: events are handled in
+        # order, and synthetic events (tests, scripted input) carry no real pointer.
+        x, y = self.to_view(*self._cursor)
         if action == glfw.PRESS:
             if self._gui_wants_mouse() or self._mouse["button"] is not None:
                 return
@@ -277,6 +280,7 @@ class ViewerWindow:
             self._mouse.update(button=None, mode=None)
 
     def on_cursor_pos(self, window, x, y) -> None:
+        self._cursor = (float(x), float(y))
         if self.panel is not None:
             self.panel.impl.io.add_mouse_pos_event(x, y)
         x, y = self.to_view(x, y)
