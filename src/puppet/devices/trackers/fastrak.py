@@ -89,6 +89,11 @@ class FastrakAsciiParser(_FastrakParser):
     protocol = "fastrak-ascii"
     record_len = ASCII_LEN
 
+    def __init__(self, units: str = "cm", stations: tuple[int, ...] | None = None) -> None:
+        super().__init__(units, stations)
+        # The conversion is JIT-compiled: load it now, not while the first record waits.
+        rotation.to_quaternion(np.eye(3))
+
     def decode(self, buf, j, t):
         if len(buf) - j < ASCII_LEN:
             # A CRLF early means a cut record: no need to wait for the rest.

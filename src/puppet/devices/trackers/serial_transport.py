@@ -201,6 +201,8 @@ class SerialTransport(Transport):
     def _run_handshake(self) -> None:
         hs = self.handshake
         ser = self._ser
+        # Made first: a parser may warm up (JIT) in its constructor, not on the clock.
+        parser = self.probe_parser()
         if hs.stop:
             self._send(hs.stop)
             ser.flush()
@@ -212,7 +214,6 @@ class SerialTransport(Transport):
                 time.sleep(hs.gap)
         if hs.probe:
             self._send(hs.probe)
-        parser = self.probe_parser()
         received = 0
         deadline = time.monotonic() + self.timeout
         while True:

@@ -368,6 +368,10 @@ class Simulator(threading.Thread):
         model_options: dict | None = None,
     ) -> None:
         super().__init__(daemon=True, name=f"sim-{protocol}")
+        # Warm the JIT-compiled conversions the models use before the port appears,
+        # so the first answer is prompt.
+        _, q = motion(0.0)
+        rotation.to_euler(rotation.from_quaternion(q), "ZYX")
         self.protocol = protocol
         self.model = make_model(protocol, stations, **(model_options or {}))
         self.port = PtyPort(path)
@@ -382,7 +386,9 @@ class Simulator(threading.Thread):
         #: records that were sent damaged (cut, bad checksum): lost to the host
         self.lost_records = 0
         self.commands: list[bytes] = []
+        #: ``time.monotonic()`` just before the last byte of each intact record was written
         self.write_times: list[float] = []
+        self.last_write_t = 0.0
         self.pulls = 0
         self._pull: _Pull | None = None
         self._halt = threading.Event()
@@ -535,7 +541,7 @@ class Simulator(threading.Thread):
                 return
         elif not self._write(rec):
             return
-        self.write_times.append(time.monotonic())
+        self.write_times.append(self.last_write_t)
         self.sent.append(exp)
 
     def _write(self, data: bytes) -> bool:
@@ -543,7 +549,55 @@ class Simulator(threading.Thread):
         if master is None or not self.port.host_open():
             return False
         try:
+            self.last_write_t = time.monotonic()
             os.write(master, data)
         except OSError:
             return False
         return True
+
+
+def main(argv=None) -> int:
+    """``python -m puppet.devices.trackers.simulator PROTOCOL PATH``: a tracker without hardware.
+
+    Serves until interrupted (or, with ``--count``, until that many records were sent
+    and the host closed the port); ``--times FILE`` then writes the monotonic write
+    time of every record as JSON (used by the latency benchmark).
+    """
+    import argparse
+    import json
+    import signal
+
+    ap = argparse.ArgumentParser(prog="python -m puppet.devices.trackers.simulator", description=main.__doc__)
+    ap.add_argument("protocol", choices=("fastrak", "liberty", "patriot", "flock", "line"))
+    ap.add_argument("path", help="where the port appears, e.g. /tmp/ttyFAKE0")
+    ap.add_argument("--stations", default="1", help="sensors, e.g. 1,2")
+    ap.add_argument("--rate", type=float, help="records per second (default: the device's)")
+    ap.add_argument("--faults", type=float, default=0.0, help="fault probability per record")
+    ap.add_argument("--count", type=int, default=0, help="stop after this many records")
+    ap.add_argument("--times", help="write the record write times (JSON) here at the end")
+    args = ap.parse_args(argv)
+    sim = Simulator(args.protocol, args.path, stations=tuple(int(s) for s in args.stations.split(",")),
+                    faults=Faults(rate=args.faults, split=0.0), limit=args.count)
+    if args.rate:
+        sim.model.rate = args.rate
+    signal.signal(signal.SIGTERM, lambda *a: sim._halt.set())
+    sim.start()
+    print(f"simulating {args.protocol} on {args.path}", flush=True)
+    try:
+        while sim.is_alive():
+            sim.join(0.1)
+            if sim.done() and not sim.port.host_open():
+                break
+    except KeyboardInterrupt:
+        pass
+    sim.stop()
+    if args.times:
+        Path(args.times).write_text(json.dumps(sim.write_times))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+    from pathlib import Path
+
+    sys.exit(main())
