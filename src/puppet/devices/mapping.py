@@ -279,8 +279,15 @@ def shape(values, dead_zone: float = 0.05, curve: float = 2.0) -> np.ndarray:
         Exponent ≥ 1; 1 is linear, 2 gives fine control near the centre.
     """
     v = np.asarray(values, dtype=float)
-    mag = np.clip((np.abs(v) - dead_zone) / (1.0 - dead_zone), 0.0, 1.0)
-    return np.sign(v) * mag**curve
+    mag = np.abs(v)
+    mag -= dead_zone
+    mag /= 1.0 - dead_zone
+    # maximum/minimum rather than clip: this runs per report and clip's overhead dominates
+    np.maximum(mag, 0.0, out=mag)
+    np.minimum(mag, 1.0, out=mag)
+    if curve != 1.0:
+        mag **= curve
+    return np.copysign(mag, v)
 
 
 def unshape(values, dead_zone: float = 0.05, curve: float = 2.0) -> np.ndarray:
@@ -303,12 +310,17 @@ class Mapping:
         self.actions: tuple[str, ...] = ()
         self.held: frozenset[str] = frozenset()
         self._pressed: frozenset[int] = frozenset()
+        self._last_buttons: tuple[int, ...] = ()
 
     def reset(self, handle=None) -> None:
         """Put the handle at ``handle`` (default the centre) and forget motion state."""
         self.handle = (self.centre if handle is None else np.asarray(handle, dtype=float).reshape(3)).copy()
 
     def _buttons(self, sample: Sample) -> None:
+        if sample.buttons == self._last_buttons:
+            self.actions = ()
+            return
+        self._last_buttons = sample.buttons
         pressed = frozenset(sample.buttons)
         fresh = sorted(pressed - self._pressed)
         self.actions = tuple(self.buttons[b] for b in fresh if b in self.buttons)
