@@ -178,3 +178,22 @@ def test_binary_garbage_is_an_error_not_a_crash(tmp_path):
     path.write_bytes(b"\x1f\x8b" + bytes(range(256)) * 4)
     with pytest.raises(FileFormatError):
         LogReader(path)
+
+
+def test_gzip_log_is_flushed_by_the_timer_during_silence(tmp_path):
+    import time
+
+    path = tmp_path / "quiet.jsonl.gz"
+    log = LogWriter(path, HEADER)
+    for c in chunks_at()[:4]:
+        log.write(c)
+    # no more writes: the background flush (every 100 ms) must still get them to disk
+    deadline = time.monotonic() + 10
+    chunks = []
+    while time.monotonic() < deadline:
+        chunks = read_log(path)[1]
+        if len(chunks) == 4:
+            break
+        time.sleep(0.05)
+    log.close()
+    assert len(chunks) == 4

@@ -176,3 +176,42 @@ def test_devices_lists_connected_and_says_when_none(hidbus, capsys):
     code, text, _ = run_cli(["devices"], capsys)
     assert code == 0
     assert f"spacemouse:{NAV}" in text and "046d:c626" in text and "SpaceNavigator" in text
+
+
+def test_status_line_shows_state_and_counters(hidbus):
+    hidbus.entries.append(entry(NAV, 0x046D, 0xC626))
+    hidbus.feed(NAV, [(0.0, bytes.fromhex("0176000000faff")), (0.0, bytes.fromhex("0176")),
+                      (0.0, bytes.fromhex("0110000000faff"))])
+    dev = devices.open(f"spacemouse:{NAV}")
+    while dev.stats.chunks < 3:
+        dev.read(0.1)
+    assert dev.status_line() == f"spacemouse:{NAV}: ok; 2 samples, 1 skipped"
+    hidbus.unplug(NAV)
+    dev.read(0.02)
+    assert "lost (read error), retrying" in dev.status_line()
+    dev.close()
+
+
+def test_backend_choice_follows_the_platform(monkeypatch):
+    import hid
+    import hidraw
+
+    from puppet.devices import hidapi_transport
+
+    monkeypatch.setattr(hidapi_transport.sys, "platform", "linux")
+    assert hidapi_transport.backend() is hidraw
+    monkeypatch.setattr(hidapi_transport.sys, "platform", "darwin")
+    assert hidapi_transport.backend() is hid and hidapi_transport.backend_name() == "hid"
+
+
+def test_header_for_a_live_device(hidbus):
+    from puppet.devices.devlog import header_for
+
+    hidbus.entries.append(entry(WL, 0x256F, 0xC62E))
+    with devices.open(f"spacemouse:{WL}") as dev:
+        dev.header_extra["firmware"] = "4.31"
+        h = header_for(dev)
+    assert h["format"] == "puppet-devlog" and h["version"] == 1 and h["device"] == "spacemouse"
+    assert h["protocol"] == "spacemouse-combined" and h["model"] == "SpaceMouse Wireless (cable)"
+    assert (h["vendor_id"], h["product_id"], h["path"]) == (0x256F, 0xC62E, WL)
+    assert h["firmware"] == "4.31" and h["started"][:2] == "20"

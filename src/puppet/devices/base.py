@@ -234,6 +234,17 @@ class Device:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def status_line(self) -> str:
+        """One line for a status bar: spec, state and the counters that matter."""
+        st = self.parser.stats
+        state = self.state if self.state != "lost" else f"lost ({self.last_error}), retrying"
+        parts = [f"{st.samples} samples"]
+        for name in ("skipped", "dropped", "reconnects"):
+            value = getattr(st, name)
+            if value:
+                parts.append(f"{value} {name}")
+        return f"{self.info.spec}: {state}; " + ", ".join(parts)
+
     def add_listener(self, listener: RawListener) -> None:
         """Call ``listener(chunk)`` for every raw chunk before it is parsed."""
         self._listeners.append(listener)
