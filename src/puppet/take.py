@@ -245,6 +245,8 @@ class TakeWriter:
             raise PuppetError(f"{self.path}: cannot write the take: {err.strerror}") from None
 
         self._lock = threading.Lock()
+        self._io_lock = threading.Lock()
+        self._dirty = False
         self._pending: list[str] = []  # complete lines not yet handed to the OS
         self._unwritten = b""  # a line's tail a failed write left behind
         self._last_t = -math.inf
@@ -323,26 +325,30 @@ class TakeWriter:
 
     def flush(self, sync: bool = True) -> bool:
         """Write what is pending and ``fsync``; True if everything is on disk."""
-        with self._lock:
-            lines, self._pending = self._pending, []
-        data = self._unwritten + "".join(lines).encode()
-        if not data and not sync:
+        with self._io_lock:  # the flusher thread and a caller may both flush
+            with self._lock:
+                lines, self._pending = self._pending, []
+            data = self._unwritten + "".join(lines).encode()
+            if not data and not (sync and self._dirty):
+                return self.error is None
+            try:
+                while data:
+                    n = os.write(self._fd, data)
+                    self.bytes_written += n
+                    self._dirty = True
+                    data = data[n:]
+                if sync:
+                    os.fsync(self._fd)
+                    self._dirty = False
+            except OSError as err:
+                # Keep what failed and retry next time: freeing disk space saves the take.
+                self._unwritten = data
+                self.error = (f"{self.path}: cannot write the take ({err.strerror}); "
+                              f"{len(data)} bytes kept in memory")
+                return False
+            self._unwritten = b""
+            self.error = None
             return True
-        try:
-            while data:
-                n = os.write(self._fd, data)
-                self.bytes_written += n
-                data = data[n:]
-            if sync:
-                os.fsync(self._fd)
-        except OSError as err:
-            # Keep what failed and retry next time: freeing disk space saves the take.
-            self._unwritten = data
-            self.error = f"{self.path}: cannot write the take ({err.strerror}); {len(data)} bytes kept in memory"
-            return False
-        self._unwritten = b""
-        self.error = None
-        return True
 
     @property
     def pending_bytes(self) -> int:
@@ -467,8 +473,6 @@ class Take:
         times = np.asarray(times, dtype=np.float64).reshape(-1)
         events = [dataclasses.replace(e, sample_index=int(np.searchsorted(times, e.t, "left"))) for e in events]
         take = cls(header, times, handles, roots, events)
-        if not isinstance(rig, dict):
-            take._rig = rig
         if np.any(np.diff(take.times) < 0):
             raise ValueError("take: times must be non-decreasing")
         return take

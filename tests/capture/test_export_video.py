@@ -106,3 +106,11 @@ def test_interrupted_render_leaves_no_partial_video(tmp_path, short_take):
         export(short_take, tmp_path / "keep.gif", fps=5, width=64, height=36, samples=0, progress=progress)
     assert (tmp_path / "keep.gif").read_bytes() == old
     assert [p.name for p in tmp_path.iterdir()] == ["keep.gif"]
+
+
+def test_gif_frame_rate_limit_is_a_clear_message(tmp_path, short_take):
+    from puppet.errors import PuppetError
+
+    with pytest.raises(PuppetError, match="GIFs play at most 50 frames per second.*export .mp4"):
+        export(short_take, tmp_path / "fast.gif", fps=60)
+    assert not (tmp_path / "fast.gif").exists()

@@ -17,6 +17,7 @@ from . import atomic_output
 from .frames import Frames
 
 DEFAULT_SIZE = {".mp4": (1280, 720), ".gif": (640, 360)}
+MAX_GIF_FPS = 50
 
 
 def write(take, path, fps: float = 30, rig=None, progress=None, width: int | None = None,
@@ -43,6 +44,9 @@ def write(take, path, fps: float = 30, rig=None, progress=None, width: int | Non
     suffix = path.suffix.lower()
     if suffix not in DEFAULT_SIZE:
         raise PuppetError(f"{path}: video export writes .mp4 or .gif")
+    if suffix == ".gif" and fps > MAX_GIF_FPS:
+        raise PuppetError(f"{path}: GIFs play at most {MAX_GIF_FPS} frames per second (delays are whole "
+                          f"centiseconds); use --fps {MAX_GIF_FPS} or less, or export .mp4")
     w, h = DEFAULT_SIZE[suffix]
     w, h = int(width or w), int(height or h)
     if suffix == ".mp4":
@@ -50,8 +54,9 @@ def write(take, path, fps: float = 30, rig=None, progress=None, width: int | Non
     frames = Frames(take, fps, rig)
     total = len(frames)
     renderer, cam = _renderer_and_camera(frames, (w, h), samples, camera)
+    middle: list[np.ndarray] = []
     try:
-        images = _frames(frames, renderer, cam, (w, h), progress, total)
+        images = _frames(frames, renderer, cam, (w, h), progress, total, middle)
         with atomic_output(path) as tmp:
             if suffix == ".mp4":
                 _write_mp4(tmp, images, fps)
@@ -62,7 +67,7 @@ def write(take, path, fps: float = 30, rig=None, progress=None, width: int | Non
     if poster is not None:
         from ..viewer.renderer import save_png
 
-        save_png(render_frame(frames, total // 2, (w, h), samples, cam), poster)
+        save_png(middle[0], poster)
     return path
 
 
@@ -128,9 +133,12 @@ def render_frame(frames: Frames, i: int, size=(1280, 720), samples: int = 4, cam
         renderer.release()
 
 
-def _frames(frames, renderer, camera, size, progress, total):
+def _frames(frames, renderer, camera, size, progress, total, middle):
     for i in range(total):
-        yield renderer.render_scene(scene_at(frames, i), camera, size)
+        image = renderer.render_scene(scene_at(frames, i), camera, size)
+        if i == total // 2:
+            middle.append(image)  # the poster frame
+        yield image
         if progress is not None:
             progress(i + 1, total)
 
@@ -155,7 +163,7 @@ def _write_gif(tmp: Path, images, fps: float) -> None:
     from PIL import Image
 
     # GIF delays are whole centiseconds; browsers treat delays under 2 cs as 10 cs.
-    delay_ms = max(20, int(round(100.0 / fps)) * 10)
+    delay_ms = int(round(100.0 / fps)) * 10
     frames = [Image.fromarray(im).quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
               for im in images]
     if not frames:
