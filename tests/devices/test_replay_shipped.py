@@ -219,3 +219,16 @@ def test_devices_stats_of_a_replay(capsys):
     code, out, _ = run_cli(["devices", "--stats", "--device", f"replay:{GLITCH}?speed=0"], capsys)
     assert code == 0
     assert "skipped 5" in out and "samples" in out
+
+
+def test_shipped_logs_drive_the_wave_rig_through_all_its_keys():
+    rigs = pytest.importorskip("puppet.rigs")
+    rig = rigs.load("wave")
+    best = np.zeros(len(rig))
+    for path in (WAVE, REACH):
+        _, h, _ = handles(path)
+        weights = np.array([rig.weights_at(p) for p in h[::5]])
+        best = np.maximum(best, weights.max(axis=0))
+        poses = rig.poses_at(h[::25])
+        assert np.isfinite(poses.rotations).all() and not rig.unconverged
+    assert best.min() > 0.95, best
