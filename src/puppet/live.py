@@ -298,6 +298,9 @@ class LiveSession:
         self._lost = False
         self._last_hold = 0.0
         self._actions: list[str] = []
+        self._rig_revision = rig.revision
+        self._rig_keys = [(k.position.copy(), k.pose.copy()) for k in rig.keys]
+        self._rig_settings = dict(rig.settings)
         device.add_listener(self._on_chunk)
 
     # -- notices -------------------------------------------------------------------
@@ -575,42 +578,46 @@ class LiveSession:
 
     def set_key(self, pose=None) -> int:
         """Bind ``pose`` (default the pose shown) to the current handle as a key; recorded in the take."""
+        self.sync_rig()
         pose = self.pose if pose is None else pose
         i = self.rig.set_key(self.handle, pose)
         rec = self._recording
         if rec is not None:
             rec.writer.key_set(rec.last_t, i, self.handle, pose)
-        self.pose = self._evaluate(self.handle)
+        self._rig_seen()
         x, y, z = self.handle
         self.notify(f"key {i + 1} set at [{x:.3f}, {y:.3f}, {z:.3f}]")
         return i
 
     def remove_key(self, i: int) -> None:
         """Remove key ``i`` from the rig; recorded in the take."""
+        self.sync_rig()
         self.rig.remove_key(i)
         rec = self._recording
         if rec is not None:
             rec.writer.add_event(rec.last_t, "key_removed", index=int(i))
-        self.pose = self._evaluate(self.handle)
+        self._rig_seen()
 
     def move_key(self, i: int, position) -> None:
         """Move key ``i`` to ``position`` (3,) metres; recorded in the take."""
+        self.sync_rig()
         self.rig.move_key(i, position)
         rec = self._recording
         if rec is not None:
             rec.writer.add_event(rec.last_t, "key_moved", index=int(i),
                                  position=np.asarray(position, float).tolist())
-        self.pose = self._evaluate(self.handle)
+        self._rig_seen()
 
     def set_setting(self, name: str, value) -> None:
         """Change a rig setting (``kernel``, ``orthonormalize``, ``smoothing``); recorded in the take."""
         if name not in ("kernel", "orthonormalize", "smoothing"):
             raise PuppetError(f"unknown rig setting {name!r}; known: kernel, orthonormalize, smoothing")
+        self.sync_rig()
         setattr(self.rig, name, value)
         rec = self._recording
         if rec is not None:
             rec.writer.add_event(rec.last_t, "settings", **{name: value})
-        self.pose = self._evaluate(self.handle)
+        self._rig_seen()
 
     def marker(self, label: str = "") -> None:
         """Drop a marker in the take (a moment to find again)."""
@@ -618,6 +625,55 @@ class LiveSession:
         if rec is not None:
             rec.writer.add_event(rec.last_t, "marker", label=label)
             self.notify(f"marker at {rec.last_t:.2f} s")
+
+    def _rig_seen(self) -> None:
+        """The session itself changed the rig (and recorded it): remember the new state."""
+        rig = self.rig
+        self._rig_revision = rig.revision
+        self._rig_keys = [(k.position.copy(), k.pose.copy()) for k in rig.keys]
+        self._rig_settings = dict(rig.settings)
+        self.pose = self._evaluate(self.handle)
+
+    def sync_rig(self) -> None:
+        """Record changes made to the rig behind the session's back (the GUI's Set, Delete, drags).
+
+        The rig's ``revision`` tells that something changed; the keys and settings are
+        compared with the last ones seen and the difference is written to the take as
+        ``settings``, ``key_moved``, ``key_removed`` and ``key_set`` events, so
+        :meth:`puppet.take.Take.poses` replays them where they happened.
+        """
+        rig = self.rig
+        if rig.revision == self._rig_revision:
+            return
+        old_keys, old_settings = self._rig_keys, self._rig_settings
+        new_keys = [(k.position.copy(), k.pose.copy()) for k in rig.keys]
+        new_settings = dict(rig.settings)
+        self._rig_revision, self._rig_keys, self._rig_settings = rig.revision, new_keys, new_settings
+        self.pose = self._evaluate(self.handle)
+        rec = self._recording
+        if rec is None:
+            return
+        t = rec.last_t
+        changed = {k: v for k, v in new_settings.items() if old_settings.get(k) != v}
+        if changed:
+            rec.writer.add_event(t, "settings", **changed)
+        same = lambda a, b: np.array_equal(a[0], b[0]) and a[1].allclose(b[1], atol=0)  # noqa: E731
+        if len(old_keys) == len(new_keys):
+            moved = [i for i, (a, b) in enumerate(zip(old_keys, new_keys)) if not same(a, b)]
+            if len(moved) == 1 and old_keys[moved[0]][1].allclose(new_keys[moved[0]][1], atol=0):
+                i = moved[0]
+                rec.writer.add_event(t, "key_moved", index=i, position=new_keys[i][0].tolist())
+                return
+        # General case: remove what is gone (highest index first), then set what is new.
+        current = list(old_keys)
+        for i in range(len(current) - 1, -1, -1):
+            if not any(same(current[i], b) for b in new_keys):
+                rec.writer.add_event(t, "key_removed", index=i)
+                del current[i]
+        for i, b in enumerate(new_keys):
+            if not any(same(a, b) for a in current):
+                rec.writer.key_set(t, i, b[0], b[1])
+                current.append(b)
 
     # -- display --------------------------------------------------------------------------
     def frame_shown(self, when: float | None = None) -> None:
@@ -720,21 +776,30 @@ class SessionSource:
     """A :class:`puppet.viewer.editor.HandleSource` driven by a :class:`LiveSession`.
 
     Each ``poll()`` (once per drawn frame) first stamps the samples of the previous
-    frame as shown, then processes every sample that has arrived and returns the
-    handle (None when nothing new came).
+    frame as shown, records key and setting changes the GUI made to the rig, turns
+    the mapping to the camera (``camera()`` returns the viewer's
+    :class:`~puppet.viewer.camera.Camera`, so "push right" is right on screen), then
+    processes every sample that has arrived and returns the handle (None when it
+    did not move, so mouse drags are not overridden).
     """
 
-    def __init__(self, session: LiveSession):
+    def __init__(self, session: LiveSession, camera: Callable[[], object] | None = None):
         self.session = session
+        self.camera = camera
+        self._last: np.ndarray | None = None
 
     def poll(self):
         s = self.session
         s.frame_shown()
-        if s.drain() == 0 and not s.host_clock:
+        if self.camera is not None and hasattr(s.mapping, "camera"):
+            right, up, back = self.camera().basis()
+            s.mapping.camera = np.column_stack([right, up, back])
+        s.sync_rig()
+        s.drain()
+        if s.samples == 0 or (self._last is not None and np.array_equal(self._last, s.handle)):
             return None
-        if s.host_clock and s.samples == 0:
-            return None
-        return s.handle.copy()
+        self._last = s.handle.copy()
+        return self._last.copy()
 
     @property
     def status(self) -> str:

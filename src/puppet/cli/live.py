@@ -1,0 +1,496 @@
+"""Live performance commands: ``puppet live``, ``puppet replay`` and ``puppet perform``.
+
+- ``puppet live --device SPEC [--rig RIG] [--record TAKE] [--headless --duration S]``:
+  the device drives the rig at its own rate, in the viewer window, or headless with
+  a status line (rate, dropped samples, device state, recording time). Record / Stop
+  with a device button (SpaceMouse button 2 by default), the R key, or the GUI.
+- ``puppet replay LOG|TAKE [--rig RIG] [--headless] [--speed S] [--record TAKE]``:
+  a device log replayed through the same loop (``--record`` turns it into a take),
+  or a take played back.
+- ``puppet perform (--script PATH | --path FILE | --bounce) --out TAKE``: a take
+  whose handle motion comes from a script, a path file or a bouncing ball.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_RIG = "wave"
+
+
+def register(sub) -> None:
+    add_live(sub)
+    add_replay(sub)
+    add_perform(sub)
+
+
+# -- parsers ---------------------------------------------------------------------------
+def _common(p) -> None:
+    p.add_argument("--rig", help=f"rig file or built-in rig name (default: {DEFAULT_RIG})")
+    p.add_argument("--headless", action="store_true",
+                   help="no window: run the loop and print a status line (capture rigs, scripts, tests)")
+    p.add_argument("--status-interval", type=float, default=0.5, metavar="S",
+                   help="seconds between status lines in headless mode (default 0.5)")
+    p.add_argument("--config", action="append", metavar="FILE",
+                   help="mapping config file(s) to use instead of the user and project config")
+
+
+def add_live(sub) -> None:
+    p = sub.add_parser(
+        "live", help="perform live: a device drives the character (record takes)",
+        description="Drive the rig live from a device. Record/Stop: device button (SpaceMouse button 2), "
+                    "R in the window or in a headless terminal; Set key: button 1, S (window) or K (terminal).",
+    )
+    p.add_argument("--device", required=True, metavar="SPEC",
+                   help="device spec, e.g. spacemouse, tracker:fastrak:/dev/ttyUSB0, replay:LOG (see puppet devices)")
+    _common(p)
+    p.add_argument("--record", metavar="TAKE",
+                   help="start recording this take at once (NAME.take.jsonl; the raw device log goes beside it)")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (headless)")
+    p.set_defaults(func=cmd_live)
+
+
+def add_replay(sub) -> None:
+    p = sub.add_parser(
+        "replay", help="replay a device log through the live loop, or play a take",
+        description="Replay a device log (puppet-devlog) through the same mapping and rig as live input, or "
+                    "play a take (puppet-take) back.",
+    )
+    p.add_argument("file", metavar="LOG|TAKE", help="a device log (.jsonl / .jsonl.gz) or a take (.take.jsonl)")
+    _common(p)
+    p.add_argument("--speed", type=float, default=1.0, metavar="S",
+                   help="playback speed (1 = as recorded, 2 = twice as fast, 0 = as fast as possible)")
+    p.add_argument("--loop", action="store_true", help="start again at the end (window)")
+    p.add_argument("--record", metavar="TAKE", help="record the replayed log as a take (device logs only)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_replay)
+
+
+def add_perform(sub) -> None:
+    p = sub.add_parser(
+        "perform", help="make a take from a script, a path file or a bouncing ball (no person needed)",
+        description="Generate a take whose handle motion is not performed by a person (paper §5). "
+                    "--script RUNS THE PYTHON FILE you give (it must define handle(t) -> (x, y, z) in metres, "
+                    "and may define DURATION and FPS): only use scripts you trust.",
+    )
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--script", metavar="PATH", help="Python file defining handle(t) -> (x, y, z) (it is run)")
+    src.add_argument("--path", metavar="FILE", help="path file: CSV t,x,y,z or JSON [[t, x, y, z], ...]")
+    src.add_argument("--bounce", action="store_true", help="a ball under gravity bouncing on the ground")
+    p.add_argument("--out", required=True, metavar="TAKE", help="the take to write (NAME.take.jsonl)")
+    p.add_argument("--rig", help=f"rig file or built-in rig name (default: {DEFAULT_RIG})")
+    p.add_argument("--duration", type=float, metavar="S", help="seconds (script: its DURATION, bounce: 5)")
+    p.add_argument("--fps", type=float, metavar="N",
+                   help="samples per second (script/bounce: 120; a path file is resampled only if given)")
+    p.add_argument("--restitution", type=float, default=0.8, help="bounce: vertical speed kept per bounce (0..1)")
+    p.add_argument("--floor", type=float, metavar="Y",
+                   help="bounce: ground height in metres (default: the lowest key, so the ball sweeps the keys)")
+    p.add_argument("--force", action="store_true", help="replace --out if it exists")
+    p.set_defaults(func=cmd_perform)
+
+
+# -- shared helpers -------------------------------------------------------------------
+def load_rig(spec):
+    from ..rigs import open_rig
+
+    return open_rig(spec or DEFAULT_RIG)
+
+
+def load_mapping_config(paths):
+    from ..devices.config import load_config
+
+    if paths:
+        for p in paths:
+            if not Path(p).is_file():
+                from ..errors import PuppetError
+
+                raise PuppetError(f"{p}: no such config file")
+    return load_config(paths) if paths else load_config()
+
+
+class StatusPrinter:
+    """Prints status lines and notices on stderr: redrawn in place on a terminal, one per line otherwise."""
+
+    def __init__(self, stream=None):
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", None) and self.stream.isatty())
+        self._drawn = False
+
+    def status(self, status) -> None:
+        line = status.line()
+        if self.tty:
+            self.stream.write("\r" + line + "\x1b[K")
+            self._drawn = True
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def message(self, text: str) -> None:
+        if self._drawn:
+            self.stream.write("\r\x1b[K")
+            self._drawn = False
+        self.stream.write(f"puppet: {text}\n")
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self._drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._drawn = False
+
+
+class TerminalKeys:
+    """Single keys from a terminal without Enter (R record/stop, K set key, M marker, Q quit).
+
+    Does nothing when stdin is not a terminal (pipes, tests, services).
+    """
+
+    def __init__(self):
+        self._old = None
+        self.fd = None
+        try:
+            if sys.stdin is not None and sys.stdin.isatty():
+                import termios
+                import tty
+
+                self.fd = sys.stdin.fileno()
+                self._old = termios.tcgetattr(self.fd)
+                tty.setcbreak(self.fd)
+        except (OSError, ImportError, ValueError):
+            self.fd = None
+
+    def read(self) -> str:
+        """Keys typed since the last call (lowercase), '' if none."""
+        if self.fd is None:
+            return ""
+        import select
+
+        out = ""
+        while select.select([self.fd], [], [], 0)[0]:
+            ch = os.read(self.fd, 1)
+            if not ch:
+                break
+            out += ch.decode(errors="ignore").lower()
+        return out
+
+    def close(self) -> None:
+        if self._old is not None:
+            import termios
+
+            termios.tcsetattr(self.fd, termios.TCSADRAIN, self._old)
+            self._old = None
+
+
+class _Stop:
+    """SIGTERM / SIGINT set a flag so the loop ends cleanly and the take is saved."""
+
+    def __init__(self):
+        self.flag = False
+        self._old = {}
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            try:
+                self._old[sig] = signal.signal(sig, self._handler)
+            except ValueError:  # not the main thread
+                pass
+
+    def _handler(self, signum, frame) -> None:
+        self.flag = True
+
+    def restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def run_headless(session, duration=None, status_interval=0.5, printer=None, progress=None) -> bool:
+    """Run ``session`` without a window until ``duration``, the end of a replay, Q, or a signal.
+
+    Returns True if it was interrupted (signal or Q).
+    """
+    printer = printer or StatusPrinter()
+    keys = TerminalKeys()
+    stop = _Stop()
+    quit_ = False
+
+    def should_stop() -> bool:
+        nonlocal quit_
+        for ch in keys.read():
+            if ch == "r":
+                session.perform("record")
+            elif ch in ("k", " "):
+                session.set_key()
+            elif ch == "m":
+                session.marker()
+            elif ch == "q":
+                quit_ = True
+        if progress is not None:
+            progress(session.samples)
+        return stop.flag or quit_
+
+    try:
+        session.run(duration=duration, on_status=None if progress is not None else printer.status,
+                    status_interval=status_interval, should_stop=should_stop)
+    finally:
+        keys.close()
+        stop.restore()
+        printer.done()
+    return stop.flag or quit_
+
+
+def summary_lines(session) -> list[str]:
+    """What a finished session prints: samples, latency, takes."""
+    lat = session.latency.summary()
+    st = session.device.stats
+    lines = [f"{session.samples} samples, dropped {st.dropped}, skipped {st.skipped}, "
+             f"reconnects {st.reconnects}"]
+    if lat["samples"]:
+        line = (f"added latency arrival→pose: p50 {lat['pose_p50_ms']:.3f} ms, p99 {lat['pose_p99_ms']:.3f} ms, "
+                f"max {lat['pose_max_ms']:.3f} ms")
+        if lat["shown_p50_ms"] == lat["shown_p50_ms"]:  # not NaN: a window showed frames
+            line += f"; arrival→shown p50 {lat['shown_p50_ms']:.1f} ms, p99 {lat['shown_p99_ms']:.1f} ms"
+        lines.append(line)
+    for p in session.takes:
+        lines.append(f"take: {p}")
+    return lines
+
+
+def run_window(rig, session=None, take=None, speed: float = 1.0, loop: bool = True, title="puppet live") -> int:
+    """The viewer window with the session as handle source and a take-recording playback."""
+    from ..live import SessionPlayback, SessionSource
+    from ..viewer.editor import Editor
+    from ..viewer.window import ViewerWindow
+
+    editor = Editor(rig, handle=session.handle if session is not None else None)
+    playback = SessionPlayback(session, take=take)
+    playback.speed = speed
+    playback.loop = loop
+    editor.playback = playback
+    if session is not None:
+        editor.handle_source = SessionSource(session, camera=lambda: window.camera)
+    window = ViewerWindow(editor, title=title)
+    if take is not None:
+        playback.play()
+    try:
+        return window.run()
+    finally:
+        window.close()
+        window.glfw.terminate()
+
+
+def _has_display() -> bool:
+    if not sys.platform.startswith("linux"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _make_session(device, rig, config, take_path, printer):
+    from ..live import LiveSession
+
+    return LiveSession(device, rig, config=config, take_path=take_path, on_message=printer.message)
+
+
+def _run_session(args, spec: str, rig, printer, duration=None, progress=None) -> int:
+    from .. import devices
+
+    config = load_mapping_config(args.config)
+    device = devices.open(spec)
+    record = getattr(args, "record", None)
+    session = _make_session(device, rig, config, record, printer)
+    try:
+        if record:
+            session.start_recording(record)
+        if args.headless:
+            run_headless(session, duration, args.status_interval, printer, progress)
+        else:
+            if not _has_display():
+                from ..errors import PuppetError
+
+                raise PuppetError(f"no display (DISPLAY is not set), so no window can open; "
+                                  f"add --headless to run without one")
+            run_window(rig, session=session, title=f"puppet — {device.info.spec}")
+    finally:
+        if progress is not None:
+            progress.close()
+        session.close()
+    for line in summary_lines(session):
+        printer.message(line)
+    return 0
+
+
+# -- handlers ----------------------------------------------------------------------------
+def cmd_live(args) -> int:
+    from ..errors import PuppetError
+
+    if args.duration is not None and not args.duration > 0:
+        raise PuppetError(f"--duration must be a positive number of seconds, got {args.duration}")
+    if args.duration is not None and not args.headless:
+        raise PuppetError("--duration is for --headless runs (close the window to stop)")
+    rig = load_rig(args.rig)
+    return _run_session(args, args.device, rig, StatusPrinter(), duration=args.duration)
+
+
+def sniff(path) -> str:
+    """``"take"`` or ``"devlog"`` from a file's header line (gzip allowed); a clear error otherwise."""
+    import gzip
+
+    from ..errors import FileFormatError, PuppetError
+
+    path = Path(path)
+    if not path.is_file():
+        raise PuppetError(f"{path}: no such file (a device log .jsonl/.jsonl.gz or a take .take.jsonl)")
+    with open(path, "rb") as f:
+        head = f.read(2)
+        f.seek(0)
+        stream = gzip.GzipFile(fileobj=f) if head == b"\x1f\x8b" else f
+        try:
+            line = stream.readline(1 << 24)
+        except (OSError, EOFError):
+            raise FileFormatError(path, "cannot decompress the file") from None
+    try:
+        fmt = json.loads(line).get("format")
+    except (ValueError, AttributeError):
+        fmt = None
+    if fmt == "puppet-take":
+        return "take"
+    if fmt == "puppet-devlog":
+        return "devlog"
+    raise FileFormatError(path, "neither a device log (puppet-devlog) nor a take (puppet-take)", "format", line=1)
+
+
+def _count_records(path) -> int:
+    from ..devices.devlog import LogReader
+
+    n = 0
+    for _ in LogReader(path):
+        n += 1
+    return n
+
+
+def cmd_replay(args) -> int:
+    from ..errors import PuppetError
+
+    if not (args.speed >= 0 and args.speed != float("inf")):
+        raise PuppetError(f"--speed must be a number ≥ 0 (1 = as recorded, 0 = as fast as possible), got {args.speed}")
+    kind = sniff(args.file)
+    printer = StatusPrinter()
+    if kind == "take":
+        if args.record:
+            raise PuppetError(f"{args.file}: --record turns a device log into a take; this is already a take")
+        return _replay_take(args, printer)
+    rig = load_rig(args.rig)
+    spec = f"replay:{args.file}?speed={args.speed:g}" + ("&loop=1" if args.loop and not args.headless else "")
+    progress = None
+    if args.headless and args.speed == 0 and not args.quiet:
+        from ..progress import Progress
+
+        total = _count_records(args.file)
+        progress = Progress(f"replay {Path(args.file).name}", total=total)
+        if not progress.enabled:
+            progress = None
+    return _run_session(args, spec, rig, printer, progress=progress)
+
+
+def _replay_take(args, printer) -> int:
+    import numpy as np
+
+    from ..live import TakePlayer
+    from ..progress import Progress
+    from ..take import Take
+
+    take = Take.load(args.file)
+    if take.truncated:
+        printer.message(f"note: {args.file} was cut off by a crash; the partial last line was skipped "
+                        f"(`puppet take repair {args.file}` rewrites it cleanly)")
+    take.require_samples(1, "replay")
+    rig = load_rig(args.rig) if args.rig else None
+    if not args.headless:
+        if not _has_display():
+            raise _no_display()
+        return run_window(rig if rig is not None else take.final_rig(), take=take, speed=args.speed or 1.0,
+                          loop=args.loop, title=f"puppet — {Path(args.file).name}")
+    # Headless: evaluate every sample with the rig (non-destructive: poses from the trajectory).
+    with Progress(f"evaluate {Path(args.file).name}", enabled=False if args.quiet else None) as bar:
+        poses = take.poses(rig=rig, progress=bar)
+    player = TakePlayer(take)
+    if args.speed > 0 and player.duration > 0:
+        start = time.monotonic()
+        stop = _Stop()
+        try:
+            while not stop.flag:
+                t = (time.monotonic() - start) * args.speed
+                if t > player.duration:
+                    break
+                h = player.handle_at(t)
+                printer.status(_TakeStatus(t, player.duration, h))
+                time.sleep(max(min(args.status_interval, (player.duration - t) / args.speed), 0.0))
+        finally:
+            stop.restore()
+            printer.done()
+    gaps = take.gaps()
+    root = np.asarray(poses.root)
+    printer.message(f"{args.file}: {len(take)} samples, {take.duration:.2f} s at {take.rate:.0f} Hz, "
+                    f"{len(take.events)} events, {len(gaps)} gaps; root moved "
+                    f"{float(np.linalg.norm(root.max(0) - root.min(0))):.3f} m")
+    return 0
+
+
+class _TakeStatus:
+    def __init__(self, t, duration, handle):
+        self.t, self.duration, self.handle = t, duration, handle
+
+    def line(self) -> str:
+        x, y, z = self.handle
+        return f"play {self.t:6.2f} / {self.duration:.2f} s  handle [{x:+.3f} {y:+.3f} {z:+.3f}]"
+
+
+def _no_display():
+    from ..errors import PuppetError
+
+    return PuppetError("no display (DISPLAY is not set), so no window can open; add --headless to run without one")
+
+
+def cmd_perform(args) -> int:
+    import numpy as np
+
+    from .. import perform
+    from ..errors import PuppetError
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise PuppetError(f"{out}: exists; choose another name or pass --force to replace it")
+    if not out.absolute().parent.is_dir():
+        raise PuppetError(f"{out}: folder {out.absolute().parent} does not exist")
+    for name in ("duration", "fps"):
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and value != float("inf")):
+            raise PuppetError(f"--{name} must be a positive number, got {value}")
+    rig = load_rig(args.rig)
+    if args.script:
+        print(f"puppet: running {args.script} (user code, run on request)", file=sys.stderr)
+        traj = perform.from_script(args.script, args.duration, args.fps)
+    elif args.path:
+        traj = perform.from_path_file(args.path)
+        if args.fps is not None and len(traj.times) > 1:
+            end = traj.times[-1] if args.duration is None else min(args.duration, traj.times[-1])
+            times = np.arange(int(np.floor(end * args.fps + 1e-9)) + 1) / args.fps
+            handles = np.stack([np.interp(times, traj.times, traj.handles[:, k]) for k in range(3)], axis=1)
+            traj = perform.Trajectory(times, handles, traj.source, {**traj.meta, "fps": args.fps})
+        elif args.duration is not None:
+            keep = traj.times <= args.duration + 1e-9
+            traj = perform.Trajectory(traj.times[keep], traj.handles[keep], traj.source, traj.meta)
+    else:
+        kw = {"restitution": args.restitution}
+        if args.floor is not None:
+            kw["floor"] = args.floor
+        traj = perform.bounce_for_rig(rig, args.duration or perform.DEFAULT_DURATION,
+                                      args.fps or perform.DEFAULT_FPS, **kw)
+    take = perform.make_take(rig, traj)
+    take.save(out)
+    print(f"puppet: wrote {out} ({len(take)} samples, {take.duration:.2f} s, from {traj.source}); "
+          f"export it: puppet export {out} --out {out.name.split('.')[0]}.glb", file=sys.stderr)
+    return 0
