@@ -27,7 +27,7 @@ import numpy as np
 
 from ... import rotation
 from ..base import Sample
-from .framing import INVALID, NEED_MORE, StreamParser
+from .framing import INVALID, NEED_MORE, StreamParser, plausible_pose
 
 RATE_HZ = 120.0
 MAX_STATIONS = 4
@@ -124,13 +124,11 @@ class FastrakBinaryParser(_FastrakParser):
         status = head[2]
         if tail != b" " or not 0x20 <= status <= 0x7E:
             return INVALID, None
-        q = np.array([qw, qx, qy, qz])
-        p = np.array([px, py, pz])
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
+        if not plausible_pose((px, py, pz), (qw, qx, qy, qz), QUAT_TOLERANCE):
             return INVALID, None
-        if abs(float(q @ q) - 1.0) > 2 * QUAT_TOLERANCE or np.any(np.abs(p) > 1e4):
-            return INVALID, None
-        return BINARY_LEN, self._sample(t, head[1] - 0x30, chr(status), p * self.scale, q)
+        k = self.scale
+        position = np.array((px * k, py * k, pz * k))
+        return BINARY_LEN, self._sample(t, head[1] - 0x30, chr(status), position, np.array((qw, qx, qy, qz)))
 
 
 def make_parser(fmt: str = "binary", units: str = "cm", stations=None) -> _FastrakParser:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..base import Sample
-from .framing import INVALID, NEED_MORE, StreamParser
+from .framing import INVALID, NEED_MORE, StreamParser, plausible_pose
 
 DEFAULT_BAUD = 115200
 RATE_HZ = 100.0
@@ -32,11 +32,13 @@ QUAT_TOLERANCE = 5e-3
 MAX_ADDRESS = 30
 
 
-def decode_words(raw) -> np.ndarray:
-    """Signed words of ``raw`` (an even number of bytes, LSB first), as int16 values."""
-    b = np.frombuffer(bytes(raw), dtype=np.uint8).astype(np.int32)
-    word = (((b[1::2] & 0x7F) << 7) | (b[0::2] & 0x7F)) << 2
-    return np.where(word >= 0x8000, word - 0x10000, word)
+def decode_words(buf, j: int = 0) -> list[int]:
+    """The 7 signed words of the record starting at ``buf[j]`` (LSB byte first, 7 bits each)."""
+    out = []
+    for k in range(j, j + RECORD_LEN, 2):
+        w = (((buf[k + 1] & 0x7F) << 7) | (buf[k] & 0x7F)) << 2
+        out.append(w - 0x10000 if w >= 0x8000 else w)
+    return out
 
 
 def encode_words(words) -> bytes:
@@ -96,10 +98,10 @@ class FlockParser(StreamParser):
                 return INVALID, None  # a record start inside: this one was cut
         if end - j < self.record_len:
             return NEED_MORE, None
-        words = decode_words(buf[j : j + RECORD_LEN])
-        position = words[:3] * (self.full_range / 32768.0 * INCH)
-        q = words[3:] / 32768.0
-        if abs(float(q @ q) - 1.0) > 2 * QUAT_TOLERANCE:
+        words = decode_words(buf, j)
+        k = self.full_range / 32768.0 * INCH
+        q = tuple(w / 32768.0 for w in words[3:])
+        if not plausible_pose((), q, QUAT_TOLERANCE):
             return INVALID, None
         station = self.station
         if self.group:
@@ -109,7 +111,8 @@ class FlockParser(StreamParser):
         if self.stations is not None and station not in self.stations:
             self.ignored += 1
             return self.record_len, None
-        return self.record_len, Sample(t=t, kind="tracker", position=position, orientation=q, station=station)
+        position = np.array((words[0] * k, words[1] * k, words[2] * k))
+        return self.record_len, Sample(t=t, kind="tracker", position=position, orientation=np.array(q), station=station)
 
 
 def setup_commands(group: bool) -> list[bytes]:

@@ -12,6 +12,7 @@ exactly *k* skips.
 
 from __future__ import annotations
 
+import math
 from abc import abstractmethod
 
 from ..base import Chunk, Parser, Sample
@@ -123,3 +124,19 @@ def parse_stations(value, limit: int, what: str) -> tuple[int, ...] | None:
         if not 1 <= s <= limit:
             raise ValueError(f"station={value!r}: {what} has stations 1..{limit}")
     return tuple(sorted(set(items)))
+
+
+def plausible_pose(p, q, quat_tolerance: float, max_abs: float = 1e4) -> bool:
+    """Finite position within ``max_abs`` and a quaternion within ``quat_tolerance`` of unit norm.
+
+    Plain floats on purpose: per record this is far cheaper than numpy reductions.
+    """
+    for v in p:
+        if not (math.isfinite(v) and -max_abs < v < max_abs):
+            return False
+    n = 0.0
+    for v in q:
+        if not math.isfinite(v):
+            return False
+        n += v * v
+    return abs(n - 1.0) <= 2 * quat_tolerance

@@ -21,7 +21,7 @@ import struct
 import numpy as np
 
 from ..base import Sample
-from .framing import INVALID, NEED_MORE, StreamParser
+from .framing import INVALID, NEED_MORE, StreamParser, plausible_pose
 
 DEFAULT_BAUD = 115200
 MODELS = {
@@ -89,11 +89,7 @@ class LibertyParser(StreamParser):
         px, py, pz, qw, qx, qy, qz, ms, tail = PAYLOAD.unpack_from(buf, j + HEADER.size)
         if tail != b" ":
             return INVALID, None
-        q = np.array([qw, qx, qy, qz])
-        p = np.array([px, py, pz])
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(p))):
-            return INVALID, None
-        if abs(float(q @ q) - 1.0) > 2 * QUAT_TOLERANCE or np.any(np.abs(p) > 1e4):
+        if not plausible_pose((px, py, pz), (qw, qx, qy, qz), QUAT_TOLERANCE):
             return INVALID, None
         if self.stations is not None and station not in self.stations:
             self.ignored += 1
@@ -102,8 +98,8 @@ class LibertyParser(StreamParser):
             t=t,
             kind="tracker",
             device_t=self._unwrap(ms),
-            position=p * self.scale,
-            orientation=q,
+            position=np.array((px * self.scale, py * self.scale, pz * self.scale)),
+            orientation=np.array((qw, qx, qy, qz)),
             station=station,
             extra={"error": error} if error else {},
         )

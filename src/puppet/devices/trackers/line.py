@@ -22,6 +22,8 @@ the last ``$PT,`` wins.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..base import Chunk, Parser, Sample
@@ -139,13 +141,14 @@ class LineParser(Parser):
             raise ValueError("field count")
         seq = int(fields[0])
         t_us = int(fields[1])
-        position = np.array([float(v) for v in fields[2:5]]) / 1000.0
+        xyz = [float(v) / 1000.0 for v in fields[2:5]]
         mask = int(fields[5], 16)
         orientation = None
         if len(fields) == 10:
             orientation = np.array([float(v) for v in fields[6:10]])
-        if not (np.all(np.isfinite(position)) and 0 <= seq < _WRAP and 0 <= t_us < _WRAP and mask >= 0):
+        if not (all(map(math.isfinite, xyz)) and 0 <= seq < _WRAP and 0 <= t_us < _WRAP and mask >= 0):
             raise ValueError("range")
+        position = np.array(xyz)
         self._count_gap(seq, t_us)
         buttons = tuple(b for b in range(mask.bit_length()) if mask >> b & 1)
         return Sample(
