@@ -38,7 +38,6 @@ import json
 import math
 import os
 import threading
-import time
 from collections.abc import Iterator
 from datetime import datetime, timezone
 from pathlib import Path
