@@ -256,6 +256,10 @@ class LiveSession:
         lost/back, disk errors, keys set).
     min_free : int
         Bytes that must be free before a recording starts.
+    button_record : bool
+        Whether the device's ``record`` button starts / stops takes (False when a
+        whole replayed log is being turned into one take: its own record presses
+        must not cut it).
 
     Attributes
     ----------
@@ -272,7 +276,8 @@ class LiveSession:
     """
 
     def __init__(self, device, rig, mapping=None, config=None, *, take_path=None,
-                 on_message: Callable[[str], None] | None = None, min_free: int = MIN_FREE_BYTES):
+                 on_message: Callable[[str], None] | None = None, min_free: int = MIN_FREE_BYTES,
+                 button_record: bool = True):
         from .devices.mapping import mapping_for
 
         self.device = device
@@ -281,6 +286,7 @@ class LiveSession:
         self.take_path = Path(take_path) if take_path is not None else Path(DEFAULT_TAKE)
         self.on_message = on_message
         self.min_free = int(min_free)
+        self.button_record = bool(button_record)
         self.handle = np.array(self.mapping.handle, dtype=np.float64).reshape(3)
         self.pose = self._evaluate(self.handle)
         self.latency = LatencyLog()
@@ -357,7 +363,10 @@ class LiveSession:
         if self._actions:
             actions, self._actions = self._actions, []
             for action in actions:
-                self.perform(action)
+                if action == "record" and not self.button_record:
+                    continue
+                if action in ACTIONS:
+                    self.perform(action)
         return True
 
     def drain(self, limit: int = 10000) -> int:

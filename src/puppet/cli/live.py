@@ -288,10 +288,11 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _make_session(device, rig, config, take_path, printer):
+def _make_session(device, rig, config, take_path, printer, button_record=True):
     from ..live import LiveSession
 
-    return LiveSession(device, rig, config=config, take_path=take_path, on_message=printer.message)
+    return LiveSession(device, rig, config=config, take_path=take_path, on_message=printer.message,
+                       button_record=button_record)
 
 
 def _run_session(args, spec: str, rig, printer, duration=None, progress=None) -> int:
@@ -300,7 +301,9 @@ def _run_session(args, spec: str, rig, printer, duration=None, progress=None) ->
     config = load_mapping_config(args.config)
     device = devices.open(spec)
     record = getattr(args, "record", None)
-    session = _make_session(device, rig, config, record, printer)
+    # A replayed log recorded as a take is recorded whole: its own record presses do not cut it.
+    button_record = not (record and device.transport.finite)
+    session = _make_session(device, rig, config, record, printer, button_record)
     try:
         if record:
             session.start_recording(record)
@@ -494,3 +497,21 @@ def cmd_perform(args) -> int:
     print(f"puppet: wrote {out} ({len(take)} samples, {take.duration:.2f} s, from {traj.source}); "
           f"export it: puppet export {out} --out {out.name.split('.')[0]}.glb", file=sys.stderr)
     return 0
+
+
+def main(argv=None) -> int:
+    """``python -m puppet.cli.live live|replay|perform ...``: these commands without the full CLI."""
+    from ..errors import PuppetError
+
+    parser = argparse.ArgumentParser(prog="puppet")
+    register(parser.add_subparsers(dest="command", metavar="COMMAND", required=True))
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except PuppetError as err:
+        print(f"puppet: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
