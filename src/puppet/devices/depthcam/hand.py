@@ -291,6 +291,64 @@ def _median_depth(depth, y0, y1, x0, x1, lo, hi, labels, k, cell, cbox):
     return 0.0
 
 
+@numba.njit(cache=True)
+def _refine(depth, y0, y1, x0, x1, lo, hi, labels, k, cell, cbox):
+    """Pixel count, silhouette centroid ``(u, v)`` and median depth (mm) of group k's depths in [lo, hi].
+
+    Called with a window centred on the group's median depth: for a palm (a plane) that
+    window is a strip symmetric about its centre, so the centroid stays unbiased while
+    the forearm behind the palm drops out. The centroid is that of the silhouette with
+    each row's (for u) and column's (for v) span filled in, so stereo holes inside the
+    hand do not pull it about.
+    """
+    hist = np.zeros(hi - lo + 1, np.int64)
+    ya = y0 + cbox[1] * cell
+    yb = min(y1, y0 + cbox[3] * cell)
+    xa = x0 + cbox[0] * cell
+    xb = min(x1, x0 + cbox[2] * cell)
+    colmin = np.full(xb - xa, 1 << 30, np.int64)
+    colmax = np.full(xb - xa, -1, np.int64)
+    n = 0
+    su = 0.0
+    wu = 0.0
+    for y in range(ya, yb):
+        cy = (y - y0) // cell
+        rmin = 1 << 30
+        rmax = -1
+        for x in range(xa, xb):
+            if labels[cy, (x - x0) // cell] == k:
+                d = np.int32(depth[y, x])
+                if d >= lo and d <= hi:
+                    hist[d - lo] += 1
+                    n += 1
+                    rmin = min(rmin, x)
+                    rmax = max(rmax, x)
+                    colmin[x - xa] = min(colmin[x - xa], y)
+                    colmax[x - xa] = max(colmax[x - xa], y)
+        if rmax >= 0:
+            w = rmax - rmin + 1.0
+            su += w * (rmin + rmax) / 2.0
+            wu += w
+    sv = 0.0
+    wv = 0.0
+    for i in range(xb - xa):
+        if colmax[i] >= 0:
+            w = colmax[i] - colmin[i] + 1.0
+            sv += w * (colmin[i] + colmax[i]) / 2.0
+            wv += w
+    half = n / 2.0
+    acc = 0.0
+    med = 0.0
+    for i in range(hist.size):
+        if hist[i] > 0 and acc + hist[i] >= half:
+            med = lo + i + (half - acc) / hist[i] - 0.5
+            break
+        acc += hist[i]
+    u = su / wu if wu > 0 else 0.0
+    v = sv / wv if wv > 0 else 0.0
+    return n, u, v, med
+
+
 # -- the step ------------------------------------------------------------------------
 def _check_frame(depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     depth = np.asarray(depth)
@@ -356,24 +414,43 @@ class HandExtractor:
         """Nearest compact group in [lo, hi] mm; (hand, labels, k[, touches]) or None."""
         s = self.settings
         x0, y0, x1, y1 = box
-        hist = _histogram(depth, y0, y1, x0, x1, lo, hi, excl, s.cell)
-        cum = np.cumsum(hist)
-        start = int(np.searchsorted(cum, max(1, s.min_pixels // 4)))  # the histogram sees 1 pixel in 4
-        if start >= hist.size:
+        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        skip = excl
+        start_mm = lo
+        for _ in range(6):
+            hist = _histogram(depth, y0, y1, x0, x1, start_mm, hi, skip, s.cell)
+            cum = np.cumsum(hist)
+            start = int(np.searchsorted(cum, max(1, s.min_pixels // 4)))  # the histogram sees 1 pixel in 4
+            if start >= hist.size:
+                return None
+            zn = start_mm + start * _BIN_MM
+            band_hi = min(hi, zn + _BIN_MM + int(round(s.band * 1000)))
+            labels, n, stats = _groups(depth, y0, y1, x0, x1, zn, band_hi, skip, s.cell)
+            k = int(np.argmax(stats[:, 0])) if n else -1
+            if k >= 0 and stats[k, 0] * (zn / 1000.0) ** 2 / (fx * fy) >= s.min_area:
+                break
+            # only specks and flying pixels this near: look behind them
+            skip = skip | (labels >= 0)
+            start_mm = zn + int(round(s.band * 500))
+            if start_mm > hi:
+                return None
+        else:
             return None
-        zn = lo + start * _BIN_MM
-        band_hi = min(hi, zn + _BIN_MM + int(round(s.band * 1000)))
-        labels, n, stats = _groups(depth, y0, y1, x0, x1, zn, band_hi, excl, s.cell)
-        if n == 0:
-            return None
-        k = int(np.argmax(stats[:, 0]))
         count, su, sv, bx0, by0, bx1, by1, holes, total = stats[k]
         if count < s.min_pixels:
             return None
         cbox = stats[k, 3:7].astype(np.int64)
-        z = _median_depth(depth, y0, y1, x0, x1, zn, band_hi, labels, k, s.cell, cbox)
-        fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
         u, v = su / count, sv / count
+        z = _median_depth(depth, y0, y1, x0, x1, zn, band_hi, labels, k, s.cell, cbox)
+        for _ in range(2):
+            # the palm is the part of the blob around its median depth; a half-width
+            # of 25 mm (or the band, if narrower) keeps a palm tilted by 30°
+            half = min(25.0, s.band * 500.0)
+            n, u2, v2, z2 = _refine(depth, y0, y1, x0, x1, int(z - half), int(z + half) + 1, labels, k, s.cell,
+                                    cbox)
+            if n < s.min_pixels:
+                break
+            u, v, z = u2, v2, z2
         area = count * (z / 1000.0) ** 2 / (fx * fy)
         hole_share = holes / total if total else 1.0
         conf = _area_score(area, s.min_area, s.max_area) * (1.0 - hole_share)
