@@ -215,3 +215,32 @@ def test_header_for_a_live_device(hidbus):
     assert h["protocol"] == "spacemouse-combined" and h["model"] == "SpaceMouse Wireless (cable)"
     assert (h["vendor_id"], h["product_id"], h["path"]) == (0x256F, 0xC62E, WL)
     assert h["firmware"] == "4.31" and h["started"][:2] == "20"
+
+
+def test_recorded_reports_with_their_timing_match_the_replay(hidbus):
+    from conftest import LOGS
+
+    chunks = LogReader(LOGS / "spacenavigator-wave.jsonl").chunks()[:80]  # ~0.65 s of a real interleave
+    hidbus.entries.append(entry(NAV, 0x046D, 0xC626))
+    prev = chunks[0].t
+    timed = []
+    for c in chunks:
+        timed.append((c.t - prev, c.data))
+        prev = c.t
+    hidbus.feed(NAV, timed)
+    live = []
+    with devices.open(f"spacemouse:{NAV}") as dev:
+        deadline = time.monotonic() + 10
+        while len(live) < len(chunks) and time.monotonic() < deadline:
+            s = dev.read(0.1)
+            if s is not None:
+                live.append(s)
+    replayed = []
+    parser = spacemouse.SpaceMouseParser()
+    for c in chunks:
+        replayed += parser.feed(c)
+    assert len(live) == len(replayed) == 80
+    np.testing.assert_array_equal([s.axes for s in live], [s.axes for s in replayed])
+    # host stamps keep the recorded order and roughly its spacing (no bound on lateness)
+    span_live = live[-1].t - live[0].t
+    assert span_live >= 0.9 * (chunks[-1].t - chunks[0].t)
