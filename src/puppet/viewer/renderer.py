@@ -422,6 +422,7 @@ def save_png(image: np.ndarray, path) -> Path:
         raise PuppetError(f"{path}: folder {path.parent} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent or ".")
     try:
+        os.chmod(tmp, _file_mode(path))  # mkstemp makes 0600; an image should be readable like any file
         with os.fdopen(fd, "wb") as fh:
             Image.fromarray(np.ascontiguousarray(image)).save(fh, format="PNG")
             fh.flush()
@@ -432,3 +433,13 @@ def save_png(image: np.ndarray, path) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def _file_mode(path: Path) -> int:
+    """The existing file's mode, or what a plain ``open()`` would create (0666 & ~umask)."""
+    try:
+        return path.stat().st_mode & 0o777
+    except OSError:
+        mask = os.umask(0)
+        os.umask(mask)
+        return 0o666 & ~mask

@@ -24,7 +24,7 @@ DROP_LINE_COLOR = (0.45, 0.45, 0.5)
 BACKGROUND = (0.83, 0.86, 0.9)
 GROUND = (0.92, 0.92, 0.9)
 GRID_LINE = (0.62, 0.64, 0.68)
-SELECTED_TINT = (1.0, 0.6, 0.15, 0.5)
+SELECTED_TINT = (0.3, 0.85, 1.0, 0.55)        # cyan: unlike any part, key or handle colour
 HOVER_TINT = (1.0, 1.0, 1.0, 0.22)
 DISTORTED_TINT = (0.95, 0.1, 0.1, 0.55)
 
