@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -127,5 +128,14 @@ def test_baud_mismatch_is_reported_as_such(simulator, port_path):
 
 def test_missing_port_is_a_clear_error(tmp_path):
     device = trackers.open_spec(f"liberty:{tmp_path}/ttyNONE", {})
-    with pytest.raises(DeviceError, match="Polhemus Liberty on .*ttyNONE: cannot open"):
+    with pytest.raises(DeviceError, match="Polhemus Liberty on .*ttyNONE: no such port; is the tracker plugged in"):
         device.open()
+
+
+def test_port_without_permission_is_a_clear_error(simulator, port_path):
+    if os.geteuid() == 0:
+        pytest.skip("root opens any port")
+    simulator("line")
+    os.chmod(os.path.realpath(port_path), 0)
+    with pytest.raises(DeviceError, match="permission denied.*dialout"):
+        trackers.open_spec(f"line:{port_path}", {}).open()

@@ -20,6 +20,7 @@ on an open pty raises; bytes written before the port is open are lost.
 
 from __future__ import annotations
 
+import errno
 import os
 import select
 import time
@@ -124,10 +125,7 @@ class SerialTransport(Transport):
         try:
             ser.open()
         except (serial.SerialException, OSError, ValueError) as err:
-            raise DeviceError(
-                f"{self.model} on {self.port}: cannot open the port ({_reason(err)}); check the cable and the "
-                f"port name ('puppet devices' lists serial ports) and that you may use it (udev/70-puppet.rules)"
-            ) from None
+            raise DeviceError(f"{self.model} on {self.port}: {_open_advice(err)}") from None
         self._ser = ser
         self._poll = select.poll()
         self._poll.register(ser.fileno(), select.POLLIN | select.POLLERR | select.POLLHUP)
@@ -243,11 +241,20 @@ class SerialTransport(Transport):
         )
 
 
+def _open_advice(err: BaseException) -> str:
+    """Why a port did not open, and what to do, from pyserial's exception."""
+    code = getattr(err, "errno", None)
+    if code == errno.ENOENT:
+        return "no such port; is the tracker plugged in? ('puppet devices' lists serial ports)"
+    if code == errno.EACCES:
+        return ("permission denied; add yourself to the 'dialout' group or install udev/70-puppet.rules, "
+                "then log in again")
+    if code == errno.EBUSY:
+        return "the port is busy; another program has it open"
+    reason = os.strerror(code) if isinstance(code, int) and code > 0 else _reason(err)
+    return f"cannot open the port ({reason}); check the cable and the port name ('puppet devices' lists ports)"
+
+
 def _reason(err: BaseException) -> str:
     text = str(err).strip() or type(err).__name__
     return text.splitlines()[0]
-
-
-def port_exists(port: str) -> bool:
-    """True if the device path exists (a cheap pre-check for messages)."""
-    return os.path.exists(port)
