@@ -581,11 +581,14 @@ _chains: "weakref.WeakKeyDictionary[Skeleton, dict]" = weakref.WeakKeyDictionary
 
 
 def _resolve(skeleton, effector, chain):
-    try:
-        key = (effector, None if chain is None else tuple(
-            c if isinstance(c, str) else int(c) for c in ([chain] if isinstance(chain, str) else chain)))
-    except (TypeError, ValueError):
-        key = None
+    if isinstance(chain, np.ndarray) and chain.dtype == np.int64:
+        key = (effector, chain.tobytes())
+    else:
+        try:
+            key = (effector, None if chain is None else tuple(
+                c if isinstance(c, str) else int(c) for c in ([chain] if isinstance(chain, str) else chain)))
+        except (TypeError, ValueError):
+            key = None
     per = _chains.get(skeleton)
     if per is not None and key is not None and key in per:
         return per[key]
@@ -602,6 +605,14 @@ def _resolve(skeleton, effector, chain):
             per.clear()
         per[key] = out
     return out
+
+
+def _new_pose(root: np.ndarray, rotations: np.ndarray) -> Pose:
+    # Both arrays are fresh float64 of the right shapes: skip Pose's copying checks.
+    pose = Pose.__new__(Pose)
+    pose.root = root
+    pose.rotations = rotations
+    return pose
 
 
 def _prepare(skeleton, effector, chain, limits, weights):
@@ -668,7 +679,7 @@ def solve(
     out = rot.copy()
     err, it = _solve_one(skeleton.parents, skeleton.offsets, root, rot, path, k, tgt, max_angle,
                          inv_w, float(damping), float(tol), int(max_iter), out)
-    result = Pose(root, out)
+    result = _new_pose(root.copy(), out)
     return (result, IKInfo(float(err), int(it))) if full_output else result
 
 
@@ -716,5 +727,5 @@ def solve_batch(
     iters = np.empty(n, dtype=np.int64)
     _solve_many(skeleton.parents, skeleton.offsets, roots, rots, path, k, tg, max_angle, inv_w,
                 float(damping), float(tol), int(max_iter), out, errs, iters)
-    result = Pose(roots.copy(), out)
+    result = _new_pose(roots.copy(), out)
     return (result, IKInfo(errs, iters)) if full_output else result

@@ -1,0 +1,638 @@
+"""Walking by moving the character under a fixed handle (paper §3.2).
+
+In locomotion mode the handle stays pinned to the ground in the world and the
+performer moves the character's **ground frame** instead: a position on the ground
+and a heading, ``root = [x, z, heading]`` (metres, radians about +Y; the same
+placement a take's ``root`` field stores). What drives the pose is the handle
+expressed in that frame:
+
+    local = R_y(−heading) · (handle − (x, 0, z))
+    pose  = T(x, 0, z) · R_y(heading) · rig.pose_at(local)
+
+With the stance foot as the rig's IK effector, the foot's origin is pulled onto the
+handle, so in the world it stays exactly where it was planted: no sliding, and a
+faster body runs through the keys faster, so the legs step faster by themselves.
+
+When the stance foot has been left a stride behind (or the body has turned away
+from it), the step is complete: the handle is re-planted under the other foot and
+the rig is swapped for its mirror image (left ↔ right keys, see :func:`mirror_rig`),
+so walking continues indefinitely, alternating feet.
+
+Key positions of a walking rig are positions of the stance foot's effector in the
+character's ground frame; keys with the lowest height are the ones where the foot is
+on the ground, and their spread sets the stride (see :class:`Walker`).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import PuppetError
+from .skeleton import Pose, Skeleton
+
+__all__ = [
+    "Walk",
+    "Walker",
+    "demo_walk",
+    "foot_sliding",
+    "local_handle",
+    "mirror_names",
+    "mirror_pose",
+    "mirror_rig",
+    "simulate_walk",
+    "to_world",
+    "walk_take",
+]
+
+#: The reflection that swaps the character's left (+X) and right (−X).
+MIRROR = np.diag([-1.0, 1.0, 1.0])
+
+_SIDES = [
+    (re.compile(r"^l_"), "l_", re.compile(r"^r_"), "r_"),
+    (re.compile(r"_l$"), "_l", re.compile(r"_r$"), "_r"),
+    (re.compile(r"\.L$"), ".L", re.compile(r"\.R$"), ".R"),
+    (re.compile(r"^left"), "left", re.compile(r"^right"), "right"),
+    (re.compile(r"^Left"), "Left", re.compile(r"^Right"), "Right"),
+]
+
+
+# --------------------------------------------------------------------------- mirroring
+def _partner(name: str) -> str:
+    for lre, ltag, rre, rtag in _SIDES:
+        if lre.search(name):
+            return lre.sub(rtag, name)
+        if rre.search(name):
+            return rre.sub(ltag, name)
+    return name
+
+
+def mirror_names(skeleton: Skeleton) -> np.ndarray:
+    """For each joint, the index of its left/right partner (itself on the midline).
+
+    Sides are recognised by ``l_``/``r_``, ``_l``/``_r``, ``.L``/``.R`` or
+    ``left``/``right`` in the name.
+
+    Returns
+    -------
+    ndarray of int64, shape (m,)
+
+    Raises
+    ------
+    PuppetError
+        If a joint's partner is missing, or the skeleton is not mirror-symmetric in X
+        (the partner's rest offset is not the reflection of the joint's).
+    """
+    out = np.empty(len(skeleton), dtype=np.int64)
+    who = skeleton.name or "the skeleton"
+    for j, name in enumerate(skeleton.joints):
+        other = _partner(name)
+        if other not in skeleton.joints:
+            raise PuppetError(f"{who}: joint {name!r} has no mirror partner {other!r}; walking needs a left/right pair")
+        out[j] = skeleton.index(other)
+    for j, k in enumerate(out):
+        pj, pk = skeleton.parents[j], skeleton.parents[k]
+        if (pj < 0) != (pk < 0) or (pj >= 0 and out[pj] != pk):
+            raise PuppetError(f"{who}: joints {skeleton.joints[j]!r} and {skeleton.joints[k]!r} hang off joints"
+                              " that are not mirror partners")
+        if not np.allclose(MIRROR @ skeleton.offsets[j], skeleton.offsets[k], atol=1e-6):
+            raise PuppetError(f"{who}: joint {skeleton.joints[k]!r} is not the mirror image of"
+                              f" {skeleton.joints[j]!r} (offsets differ); the skeleton is not left/right symmetric")
+    return out
+
+
+def mirror_pose(skeleton: Skeleton, pose: Pose, partners: np.ndarray | None = None) -> Pose:
+    """The left/right mirror image of a pose (or a batch): reflect X, swap partner joints.
+
+    A joint's local rotation ``R`` becomes ``M R M`` on its partner, ``M = diag(−1, 1, 1)``,
+    and the root position ``M · root``. Mirroring twice gives the pose back exactly.
+    """
+    partners = mirror_names(skeleton) if partners is None else partners
+    rot = np.asarray(pose.rotations)
+    out = np.empty_like(rot)
+    out[..., partners, :, :] = MIRROR @ rot @ MIRROR
+    return Pose(np.asarray(pose.root) @ MIRROR, out)
+
+
+def mirror_rig(rig):
+    """A new rig with every key reflected left ↔ right (position and pose), same settings.
+
+    The IK effector and chain are mirrored too, so the mirror of a rig that plants the
+    left foot plants the right one. Evaluating the mirror at ``M · x`` gives the mirror
+    of the original's pose at ``x`` (RBF interpolation, the orthonormalization and IK
+    all commute with the reflection).
+    """
+    from .rig import Rig
+
+    sk = rig.skeleton
+    partners = mirror_names(sk)
+    out = Rig(sk, kernel=rig.kernel, orthonormalize=rig.orthonormalize, smoothing=rig.smoothing,
+              name=f"{rig.name}-mirror" if getattr(rig, "name", "") else "")
+    for key in rig.keys:
+        out.set_key(MIRROR @ key.position, mirror_pose(sk, key.pose, partners))
+    if rig.ik is not None:
+        out.set_ik(sk.joints[partners[sk.index(rig.ik.effector)]],
+                   [sk.joints[partners[sk.index(j)]] for j in rig.ik.chain])
+    return out
+
+
+# --------------------------------------------------------------------------- frames
+def local_handle(root, handle) -> np.ndarray:
+    """The handle in the character's ground frame.
+
+    Parameters
+    ----------
+    root : array_like, shape (3,) or (N, 3)
+        Ground placement ``[x, z, heading]`` (metres, radians about +Y).
+    handle : array_like, shape (3,) or (N, 3)
+        World position, metres.
+
+    Returns
+    -------
+    ndarray, shape (3,) or (N, 3)
+    """
+    root = np.asarray(root, dtype=np.float64)
+    h = np.asarray(handle, dtype=np.float64)
+    d = h - np.stack([root[..., 0], np.zeros_like(root[..., 0]), root[..., 1]], axis=-1)
+    # R_y(−θ) d, i.e. d · R_y(θ) for row vectors.
+    return np.einsum("...j,...ji->...i", d, rot_y(root[..., 2]))
+
+
+def to_world(root, pose: Pose) -> Pose:
+    """Place a pose computed in the character's ground frame into the world.
+
+    ``root`` is ``[x, z, heading]`` (or (N, 3) for a batch of poses). Only the root
+    joint changes: its position becomes ``R_y(heading)·p + (x, 0, z)`` and its rotation
+    ``R_y(heading)·R_0`` (the same convention as a take's root motion).
+    """
+    root = np.asarray(root, dtype=np.float64)
+    ry = rot_y(root[..., 2])
+    p = np.einsum("...ij,...j->...i", ry, pose.root)
+    p[..., 0] += root[..., 0]
+    p[..., 2] += root[..., 1]
+    rot = np.array(pose.rotations)
+    rot[..., 0, :, :] = ry @ rot[..., 0, :, :]
+    return Pose(p, rot)
+
+
+def rot_y(angle) -> np.ndarray:
+    """Rotations (..., 3, 3) by ``angle`` (...) radians about +Y; equals
+    :func:`puppet.rotation.rot_y`, built directly because the walker calls it per frame."""
+    a = np.asarray(angle, dtype=np.float64)
+    c, s = np.cos(a), np.sin(a)
+    out = np.zeros(a.shape + (3, 3))
+    out[..., 0, 0] = c
+    out[..., 0, 2] = s
+    out[..., 1, 1] = 1.0
+    out[..., 2, 0] = -s
+    out[..., 2, 2] = c
+    return out
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+# --------------------------------------------------------------------------- walker
+class Walker:
+    """Locomotion state: the character's ground frame, the planted handle, the stance foot.
+
+    Parameters
+    ----------
+    rig : puppet.Rig
+        A walking rig whose keys are positions of ``feet[0]`` in the character's ground
+        frame (e.g. the built-in ``"walk"``). Its IK setting is replaced: the stance
+        foot becomes the effector (chain: the rig's if it names that foot, else hip →
+        knee by default).
+    feet : (str, str)
+        The two foot joints, first the one ``rig``'s keys are positioned by.
+    root : array_like (3,)
+        Initial ground placement ``[x, z, heading]``.
+    stance : int
+        Initial stance foot (index into ``feet``); the handle is planted where the
+        rig's foremost ground key puts that foot (see :meth:`reset`).
+    max_turn : float
+        A step also completes when the body has turned this far (radians) since the
+        foot was planted (turning on the spot).
+
+    Attributes
+    ----------
+    root : ndarray (3,)
+        ``[x, z, heading]``.
+    handle : ndarray (3,)
+        Planted handle, world metres.
+    stance : int
+        Index of the stance foot in ``feet``.
+    steps : int
+        Completed steps.
+    plant_gaps, plant_jumps : list of float
+        Per completed step: how far the new stance foot was from the ground point it
+        was planted on (metres), and the largest change of a rotation-matrix entry
+        between the outgoing and incoming key sets at the hand-over.
+    rigs : (Rig, Rig)
+        The rig for each stance foot (the second is the mirror of the first).
+    stride : float
+        How far (metres, in the ground plane) the stance foot may be from its neutral
+        mid-stance position before the step completes: the largest distance of a
+        ground key from their centroid.
+    ground : float
+        Height of the effector when the foot is on the ground (the lowest key).
+    """
+
+    def __init__(self, rig, feet=("l_ankle", "r_ankle"), *, root=(0.0, 0.0, 0.0), stance: int = 0,
+                 max_turn: float = 0.6):
+        sk = rig.skeleton
+        if len(rig) < 2:
+            raise PuppetError(f"walking rig {getattr(rig, 'name', '') or ''!r}: needs at least 2 keys, has {len(rig)}")
+        for f in feet:
+            if f not in sk.joints:
+                raise PuppetError(f"walking: foot {f!r} is not a joint of {sk.name or 'the skeleton'}")
+        if len(feet) != 2 or feet[0] == feet[1]:
+            raise PuppetError(f"walking: needs two different feet, got {tuple(feet)!r}")
+        self.skeleton: Skeleton = sk
+        self.feet = tuple(feet)
+        self._foot_index = tuple(sk.index(f) for f in feet)
+        base = rig.copy()
+        chain = list(rig.ik.chain) if rig.ik is not None and rig.ik.effector == feet[0] else None
+        base.set_ik(feet[0], chain)
+        self.rigs = (base, mirror_rig(base))
+        if self.rigs[1].ik.effector != feet[1]:
+            raise PuppetError(f"walking: the mirror of foot {feet[0]!r} is {self.rigs[1].ik.effector!r},"
+                              f" not {feet[1]!r}")
+        pos = np.array([k.position for k in base.keys])
+        self.ground = float(pos[:, 1].min())
+        planted = pos[pos[:, 1] <= self.ground + 0.01]
+        centre = planted.mean(axis=0)
+        self._neutral = (np.array([centre[0], centre[2]]), np.array([-centre[0], centre[2]]))
+        ahead = planted[np.argmax(planted[:, 2])]
+        self._ahead = (np.array([ahead[0], ahead[2]]), np.array([-ahead[0], ahead[2]]))
+        self.stride = float(np.max(np.hypot(planted[:, 0] - centre[0], planted[:, 2] - centre[2])))
+        if self.stride < 0.02:
+            raise PuppetError("walking rig: its ground keys (the lowest ones) are less than 2 cm apart;"
+                              " set keys with the foot ahead of and behind the body")
+        self.max_turn = float(max_turn)
+        self.reset(root, stance)
+
+    def reset(self, root=(0.0, 0.0, 0.0), stance: int = 0, start: str = "ahead") -> None:
+        """Stand at ``root`` with foot ``stance`` planted.
+
+        ``start="ahead"``: where the foot lands a stride ahead (both feet on the ground
+        in the built-in rig); ``"under"``: mid-stance, under the body.
+        """
+        if start not in ("ahead", "under"):
+            raise PuppetError(f"walking: start must be 'ahead' or 'under', got {start!r}")
+        self.root = np.asarray(root, dtype=np.float64).reshape(3).copy()
+        if not np.all(np.isfinite(self.root)):
+            raise PuppetError(f"walking: root must be finite [x, z, heading], got {self.root.tolist()}")
+        self.stance = int(stance) % 2
+        n = (self._ahead if start == "ahead" else self._neutral)[self.stance]
+        local = np.array([n[0], self.ground, n[1]])
+        self.handle = self._to_world_point(local)
+        self.steps = 0
+        self.plant_gaps: list[float] = []
+        self.plant_jumps: list[float] = []
+        self._plant_heading = self.root[2]
+        self._dist = self._distance(local)
+
+    # -- geometry ------------------------------------------------------------------
+    def _to_world_point(self, local: np.ndarray) -> np.ndarray:
+        p = rot_y(self.root[2]) @ local
+        return p + [self.root[0], 0.0, self.root[1]]
+
+    def _distance(self, local: np.ndarray) -> float:
+        n = self._neutral[self.stance]
+        return float(math.hypot(local[0] - n[0], local[2] - n[1]))
+
+    @property
+    def local_handle(self) -> np.ndarray:
+        """The handle in the character's ground frame (what the rig is evaluated at)."""
+        # Scalar form of local_handle(): this runs every frame of a live session.
+        x, z, th = self.root
+        c, s = math.cos(th), math.sin(th)
+        dx, dz = self.handle[0] - x, self.handle[2] - z
+        return np.array([c * dx - s * dz, self.handle[1], s * dx + c * dz])
+
+    @property
+    def stance_foot(self) -> str:
+        return self.feet[self.stance]
+
+    def local_pose(self) -> Pose:
+        """The pose in the character's ground frame: the stance rig at the local handle."""
+        return self.rigs[self.stance].pose_at(self.local_handle)
+
+    def pose(self) -> Pose:
+        """The world pose now."""
+        return to_world(self.root, self.local_pose())
+
+    # -- motion --------------------------------------------------------------------
+    def step(self, dt: float, root_velocity=(0.0, 0.0), turn_rate: float = 0.0) -> Pose:
+        """Advance the body by ``dt`` seconds and return the world pose.
+
+        Parameters
+        ----------
+        dt : float
+            Seconds (≥ 0).
+        root_velocity : array_like (2,)
+            ``(sideways, forward)`` speed in m/s in the character's own frame
+            (sideways is toward the character's left, +X; forward is +Z).
+        turn_rate : float
+            rad/s about +Y (positive turns the character to its left).
+
+        Returns
+        -------
+        Pose
+            World pose (root joint placed by the ground frame).
+        """
+        v = np.asarray(root_velocity, dtype=np.float64).reshape(2)
+        dt = float(dt)
+        turn_rate = float(turn_rate)
+        if not (np.all(np.isfinite(v)) and math.isfinite(dt) and math.isfinite(turn_rate)) or dt < 0:
+            raise PuppetError(f"walking: dt, root velocity and turn rate must be finite (dt ≥ 0),"
+                              f" got dt={dt}, velocity={v.tolist()}, turn={turn_rate}")
+        start = self.root.copy()
+        end = self._advance(start, v, turn_rate, dt)
+        self.root = end
+        d = self._distance(self.local_handle)
+        turned = abs(_wrap(end[2] - self._plant_heading))
+        if d > self.stride and d > self._dist + 1e-12:
+            # Hand over at the instant the foot reached the end of its stride, not at
+            # the frame boundary: there the outgoing pose is the last key's, which is
+            # the mirror of the incoming first key, so the switch is seamless.
+            lo, hi = 0.0, 1.0
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                self.root = self._advance(start, v, turn_rate, dt * mid)
+                if self._distance(self.local_handle) > self.stride:
+                    hi = mid
+                else:
+                    lo = mid
+            self.root = self._advance(start, v, turn_rate, dt * hi)
+            self._replant()
+            self.root = end
+            self._dist = self._distance(self.local_handle)
+        elif turned > self.max_turn:
+            self._replant()
+        else:
+            self._dist = d
+        return self.pose()
+
+    @staticmethod
+    def _advance(root: np.ndarray, v: np.ndarray, turn_rate: float, dt: float) -> np.ndarray:
+        """Ground placement after ``dt`` seconds at constant body velocity and turn rate."""
+        mid = root[2] + 0.5 * turn_rate * dt  # midpoint heading keeps curved paths on the circle
+        c, s = math.cos(mid), math.sin(mid)
+        return np.array([root[0] + (c * v[0] + s * v[1]) * dt,
+                         root[1] + (-s * v[0] + c * v[1]) * dt,
+                         root[2] + turn_rate * dt])
+
+    def _replant(self) -> None:
+        """The step is complete: plant the handle under the other foot, at ground height."""
+        other = 1 - self.stance
+        before = self.local_pose()
+        foot = self.skeleton.positions(to_world(self.root, before))[self._foot_index[other]]
+        self.stance = other
+        self.handle = np.array([foot[0], self.ground, foot[2]])
+        self._plant_heading = self.root[2]
+        self._dist = self._distance(self.local_handle)
+        self.steps += 1
+        # How seamless the hand-over was: the foot's drop onto the ground and the
+        # largest change of any joint rotation entry between the two key sets.
+        after = self.local_pose()
+        self.plant_gaps.append(float(np.linalg.norm(foot - self.handle)))
+        self.plant_jumps.append(float(np.abs(after.rotations - before.rotations).max()))
+
+
+# --------------------------------------------------------------------------- takes
+@dataclass
+class Walk:
+    """A simulated walk, frame by frame.
+
+    Attributes
+    ----------
+    times : ndarray (N,)
+        Seconds.
+    roots : ndarray (N, 3)
+        Ground placements ``[x, z, heading]``.
+    handles : ndarray (N, 3)
+        Planted handle, world metres.
+    local_handles : ndarray (N, 3)
+        The handle in the character's frame (the rig's input).
+    stance : ndarray (N,) of int
+        Stance foot index per frame (into ``feet``).
+    plants : ndarray (N,) of int
+        Which planting (0, 1, 2, …) each frame belongs to; one stance phase each.
+    poses : Pose
+        World poses, batched (N).
+    skeleton : Skeleton
+    feet : (str, str)
+    rig : puppet.Rig
+        The walking rig for ``feet[0]`` (its mirror drives ``feet[1]``).
+    plant_gaps, plant_jumps : ndarray (steps,)
+        See :class:`Walker`.
+    """
+
+    times: np.ndarray
+    roots: np.ndarray
+    handles: np.ndarray
+    local_handles: np.ndarray
+    stance: np.ndarray
+    plants: np.ndarray
+    poses: Pose
+    skeleton: Skeleton
+    feet: tuple[str, str]
+    rig: object
+    plant_gaps: np.ndarray
+    plant_jumps: np.ndarray
+
+    @property
+    def steps(self) -> int:
+        return int(self.plants[-1]) if len(self.plants) else 0
+
+    @property
+    def distance(self) -> float:
+        """Ground distance travelled by the body, metres."""
+        return float(np.sum(np.hypot(np.diff(self.roots[:, 0]), np.diff(self.roots[:, 1]))))
+
+
+def _schedule(value, t: float):
+    return value(t) if callable(value) else value
+
+
+def simulate_walk(
+    rig,
+    seconds: float,
+    *,
+    fps: float = 60.0,
+    velocity: Callable[[float], tuple[float, float]] | tuple[float, float] = (0.0, 1.0),
+    turn_rate: Callable[[float], float] | float = 0.0,
+    feet=("l_ankle", "r_ankle"),
+    root=(0.0, 0.0, 0.0),
+) -> Walk:
+    """Walk the character: the root is driven, the handle stays planted, feet alternate.
+
+    Parameters
+    ----------
+    rig : puppet.Rig
+        A walking rig (see :class:`Walker`).
+    seconds : float
+        Duration.
+    fps : float
+        Frames per second (each frame is one :meth:`Walker.step`).
+    velocity : (sideways, forward) m/s, or a function of time returning it
+        In the character's own frame.
+    turn_rate : rad/s, or a function of time
+    feet, root
+        As :class:`Walker`.
+
+    Returns
+    -------
+    Walk
+    """
+    if not (seconds > 0 and fps > 0 and math.isfinite(seconds) and math.isfinite(fps)):
+        raise PuppetError(f"simulate_walk: seconds and fps must be positive, got {seconds}, {fps}")
+    walker = Walker(rig, feet, root=root)
+    n = int(round(seconds * fps)) + 1
+    dt = 1.0 / fps
+    times = np.arange(n) * dt
+    roots = np.empty((n, 3))
+    handles = np.empty((n, 3))
+    stance = np.empty(n, dtype=np.int64)
+    plants = np.empty(n, dtype=np.int64)
+    m = len(rig.skeleton)
+    proot = np.empty((n, 3))
+    prot = np.empty((n, m, 3, 3))
+    for i, t in enumerate(times):
+        if i == 0:
+            pose = walker.pose()
+        else:
+            # The speed over the frame is sampled at its midpoint.
+            tm = t - 0.5 * dt
+            pose = walker.step(dt, _schedule(velocity, tm), _schedule(turn_rate, tm))
+        roots[i] = walker.root
+        handles[i] = walker.handle
+        stance[i] = walker.stance
+        plants[i] = walker.steps
+        proot[i] = pose.root
+        prot[i] = pose.rotations
+    return Walk(times, roots, handles, local_handle(roots, handles), stance, plants,
+                Pose(proot, prot), walker.skeleton, walker.feet, walker.rigs[0],
+                np.array(walker.plant_gaps), np.array(walker.plant_jumps))
+
+
+def demo_walk(seconds: float = 8.0, fps: float = 60.0, rig=None) -> Walk:
+    """The built-in walking rig's demo: start, speed up, curve left, slow to a stop.
+
+    Speed ramps from 0 to 1.3 m/s over the first 2 s (the steps quicken by themselves),
+    a left curve of 0.35 rad/s runs through the middle third, and the last second
+    slows down again.
+    """
+    from . import rigs
+
+    rig = rigs.load("walk") if rig is None else rig
+
+    def speed(t: float) -> tuple[float, float]:
+        ramp = min(t / 2.0, 1.0, max(seconds - t, 0.0) / 1.0)
+        return (0.0, 1.3 * ramp)
+
+    def turn(t: float) -> float:
+        return 0.35 if seconds / 3 <= t < 2 * seconds / 3 else 0.0
+
+    return simulate_walk(rig, seconds, fps=fps, velocity=speed, turn_rate=turn)
+
+
+def foot_sliding(walk: Walk) -> dict:
+    """How far planted feet move while planted, measured on the poses (by forward kinematics).
+
+    For every stance phase (a run of frames with one planting) the stance foot's
+    world position is compared with where it was on the phase's first frame.
+
+    Returns
+    -------
+    dict
+        ``per_stance_mm`` (ndarray: the largest displacement in each stance phase),
+        ``path_mm`` (ndarray: distance travelled by the foot within each phase),
+        ``max_mm``, ``mean_mm``, ``stances`` (phases with at least two frames),
+        ``plant_gap_mm`` (the largest distance a foot was pulled onto the ground point
+        at planting) and ``plant_jump`` (the largest rotation-entry change at a
+        hand-over between key sets; 0 is seamless).
+    """
+    sk = walk.skeleton
+    feet = np.array([sk.index(f) for f in walk.feet])
+    pos = sk.positions(walk.poses)  # (N, m, 3)
+    per, path = [], []
+    starts = np.flatnonzero(np.r_[True, np.diff(walk.plants) != 0])
+    ends = np.r_[starts[1:], len(walk.plants)]
+    for a, b in zip(starts, ends):
+        if b - a < 2:
+            continue
+        foot = pos[a:b, feet[walk.stance[a]]]
+        per.append(np.linalg.norm(foot - foot[0], axis=1).max())
+        path.append(np.linalg.norm(np.diff(foot, axis=0), axis=1).sum())
+    per = np.array(per) * 1e3
+    path = np.array(path) * 1e3
+    return {
+        "per_stance_mm": per,
+        "path_mm": path,
+        "max_mm": float(per.max()) if len(per) else 0.0,
+        "mean_mm": float(per.mean()) if len(per) else 0.0,
+        "stances": int(len(per)),
+        "plant_gap_mm": float(walk.plant_gaps.max() * 1e3) if len(walk.plant_gaps) else 0.0,
+        "plant_jump": float(walk.plant_jumps.max()) if len(walk.plant_jumps) else 0.0,
+    }
+
+
+def walk_take(walk: Walk):
+    """The walk as a :class:`puppet.take.Take` (handle in the character frame + root motion).
+
+    Each re-planting is recorded as a ``{"event": "stance", "foot": NAME, "mirror": bool}``
+    event at the frame where it happens; ``mirror`` says the mirrored key set
+    (:func:`mirror_rig`) drives the frames that follow. Use :func:`take_poses` to
+    replay such a take.
+    """
+    from .take import Take
+
+    events = []
+    for i in np.flatnonzero(np.r_[True, np.diff(walk.plants) != 0]):
+        s = int(walk.stance[i])
+        events.append({"t": float(walk.times[i]), "event": "stance", "foot": walk.feet[s], "mirror": bool(s)})
+    return Take.from_arrays(walk.rig, walk.times, walk.local_handles, walk.roots, events=events,
+                            meta={"walk": {"feet": list(walk.feet)}})
+
+
+def take_poses(take, rig=None) -> Pose:
+    """World poses of a walk take, honouring its ``stance`` events (see :func:`walk_take`).
+
+    Parameters
+    ----------
+    take : puppet.take.Take
+    rig : puppet.Rig, optional
+        The walking rig for the first foot (default: the take's embedded rig).
+    """
+    rig = take.rig if rig is None else rig
+    feet = tuple(take.header.get("meta", {}).get("walk", {}).get("feet", ("l_ankle", "r_ankle")))
+    base = rig.copy()
+    chain = list(rig.ik.chain) if rig.ik is not None and rig.ik.effector == feet[0] else None
+    base.set_ik(feet[0], chain)
+    rigs = (base, mirror_rig(base))
+    n = len(take.times)
+    side = np.zeros(n, dtype=np.int64)
+    for e in take.events:
+        if e.kind == "stance":
+            side[e.sample_index:] = 1 if e.data.get("mirror") else 0
+    m = len(rig.skeleton)
+    root = np.empty((n, 3))
+    rot = np.empty((n, m, 3, 3))
+    for s in (0, 1):
+        idx = np.flatnonzero(side == s)
+        if len(idx):
+            p = rigs[s].poses_at(take.handles[idx])
+            root[idx] = p.root
+            rot[idx] = p.rotations
+    local = Pose(root, rot)
+    if take.roots is None:
+        return local
+    return to_world(take.roots, local)
