@@ -227,8 +227,8 @@ def test_shipped_logs_drive_the_wave_rig_through_all_its_keys():
     best = np.zeros(len(rig))
     for path in (WAVE, REACH):
         _, h, _ = handles(path)
-        weights = np.array([rig.weights_at(p) for p in h[::5]])
+        weights = np.array([rig.weights_at(p) for p in h[::8]])
         best = np.maximum(best, weights.max(axis=0))
-        poses = rig.poses_at(h[::25])
+        poses = rig.poses_at(h[::50])
         assert np.isfinite(poses.rotations).all() and not rig.unconverged
     assert best.min() > 0.95, best

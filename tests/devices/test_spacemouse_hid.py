@@ -215,6 +215,7 @@ def test_header_for_a_live_device(hidbus):
     assert h["protocol"] == "spacemouse-combined" and h["model"] == "SpaceMouse Wireless (cable)"
     assert (h["vendor_id"], h["product_id"], h["path"]) == (0x256F, 0xC62E, WL)
     assert h["firmware"] == "4.31" and h["started"][:2] == "20"
+    assert h["backend"] == "hidraw" and h["layout"] == "combined"
 
 
 def test_recorded_reports_with_their_timing_match_the_replay(hidbus):

@@ -243,7 +243,8 @@ def open_spec(target: str, options: dict[str, str]) -> Device:
                 "no SpaceMouse found; plug one in and run 'puppet devices' "
                 "(connected but not listed: install the udev rules, see udev/README.md)"
             )
-        info = found[0]
+        # a device we may open beats one the udev rules do not cover yet
+        info = sorted(found, key=lambda i: bool(i.note))[0]
     serial = ""
     for entry in enumerate_hid(info.vendor_id or 0, info.product_id or 0) if info.vendor_id else []:
         if entry["path"] == info.path:
@@ -251,6 +252,10 @@ def open_spec(target: str, options: dict[str, str]) -> Device:
     transport = HidTransport(info.path, info.vendor_id, info.product_id, serial=serial)
     device = _SpaceMouseDevice(info, transport, SpaceMouseParser(info.protocol or "spacemouse-hid"))
     device.led = options.get("led", "1") not in ("0", "off", "false", "no")
+    from .hidapi_transport import backend_name
+
+    layout = model_of(info.vendor_id, info.product_id)[1] if info.vendor_id is not None else "unknown"
+    device.header_extra = {"backend": backend_name(), "layout": layout}
     return device
 
 
