@@ -231,6 +231,8 @@ def cmd_devices(args) -> int:
                     notes.append(f"{kind}: none found ({err})")
         if not found:
             print("no devices connected")
+        else:
+            print(f"{'SPEC':<40} {'MODEL':<34} {'VID:PID':<9} PROTOCOL")
         for info in found:
             ids = f"{_hex(info.vendor_id)}:{_hex(info.product_id)}" if info.vendor_id is not None else "-"
             line = f"{info.spec:<40} {info.model or info.kind:<34} {ids:<9} {info.protocol}"
