@@ -162,3 +162,16 @@ def test_cli_render_bad_input_is_one_line(tmp_path):
         assert len(lines) == 1 and needle in lines[0] and "Traceback" not in res.stderr
     assert not (tmp_path / "x.png").exists()
     assert bad.read_text() == '{"format": "puppet-rig", "version": 7}'
+
+
+def test_cli_render_names_the_opengl_found_when_older_than_33(tmp_path):
+    env_override = dict(os.environ, MESA_GL_VERSION_OVERRIDE="3.0")
+    env_override.pop("DISPLAY", None)
+    code = ("import sys, puppet.cli as c; c.COMMAND_MODULES = ('puppet.cli.viewer',); "
+            "sys.exit(c.main(sys.argv[1:]))")
+    res = subprocess.run([sys.executable, "-c", code, "render", "wave", "--out", str(tmp_path / "x.png")],
+                         capture_output=True, text=True, env=env_override, timeout=120)
+    assert res.returncode == 2
+    line = res.stderr.strip()
+    assert "\n" not in line and "3.3" in line and "found OpenGL 3.0" in line
+    assert not (tmp_path / "x.png").exists()

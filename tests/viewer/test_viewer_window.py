@@ -338,3 +338,38 @@ def test_edit_without_a_display_says_so_in_one_line(tmp_path):
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "no display" in lines[0] and "puppet render" in lines[0]
+
+
+def _edit(args, **env_changes):
+    import os
+
+    env = dict(os.environ, **env_changes)
+    code = ("import sys, puppet.cli as c; c.COMMAND_MODULES = ('puppet.cli.viewer',); "
+            "sys.exit(c.main(sys.argv[1:]))")
+    return subprocess.run([sys.executable, "-c", code, "edit", *args], env=env, capture_output=True,
+                          text=True, timeout=60)
+
+
+def test_edit_with_opengl_older_than_33_names_what_was_found(xdisplay):
+    res = _edit(["wave"], MESA_GL_VERSION_OVERRIDE="3.0")
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "3.3" in lines[0] and "OpenGL 3.0" in lines[0]
+
+
+def test_edit_with_an_unreachable_display_says_so(xdisplay):
+    res = _edit(["wave"], DISPLAY=":987")
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and ":987" in lines[0] and "puppet render" in lines[0]
+
+
+def test_edit_of_a_broken_rig_shows_the_engine_error_and_keeps_the_file(xdisplay, tmp_path):
+    bad = tmp_path / "broken.json"
+    text = '{"format": "puppet-rig", "version": 1, "character": "humanoid", "keys": [{"position": "up"}]}'
+    bad.write_text(text)
+    res = _edit([str(bad)])
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "broken.json" in lines[0] and "keys[0]" in lines[0]
+    assert bad.read_text() == text

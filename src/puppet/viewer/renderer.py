@@ -80,6 +80,22 @@ def _layout(prog, buffer, fmt: str, *names: str):
     return (buffer, " ".join(keep_fmt) + divisor, *keep_names)
 
 
+def _probe_egl() -> str | None:
+    """What an older EGL context offers ("OpenGL 3.0 Mesa … (llvmpipe …)"), or None."""
+    import moderngl
+
+    for version in (320, 310, 300, 210):
+        try:
+            ctx = moderngl.create_standalone_context(backend="egl", require=version)
+        except Exception:
+            continue
+        try:
+            return f"OpenGL {ctx.info['GL_VERSION']} ({ctx.info['GL_RENDERER']})"
+        finally:
+            ctx.release()
+    return None
+
+
 def _mat(m: np.ndarray) -> bytes:
     """A row-major numpy matrix as the column-major float32 bytes GLSL expects."""
     return np.ascontiguousarray(np.asarray(m, dtype=np.float64).T, dtype=np.float32).tobytes()
@@ -348,6 +364,12 @@ class OffscreenRenderer:
             except ValueError as err:  # moderngl reports a too-old version this way
                 raise PuppetError(f"off-screen rendering: {err}; OpenGL 3.3 or newer is needed") from None
             except Exception as err:
+                found = _probe_egl()
+                if found:
+                    raise PuppetError(
+                        f"off-screen rendering: OpenGL 3.3 or newer is needed, found {found}; "
+                        "update Mesa or the graphics driver"
+                    ) from None
                 raise PuppetError(
                     f"off-screen rendering: cannot create an EGL OpenGL context ({err}); "
                     "install Mesa (Debian: libegl1 libegl-mesa0 libgl1-mesa-dri)"

@@ -137,8 +137,13 @@ class ViewerWindow:
         check_display()
         self.glfw = glfw
         self.editor = editor
-        if not glfw.init():
-            desc = glfw.get_error()[1] if hasattr(glfw, "get_error") else None
+        reporting, glfw.ERROR_REPORTING = glfw.ERROR_REPORTING, "ignore"
+        try:
+            ok = glfw.init()
+            desc = None if ok else glfw.get_error()[1]
+        finally:
+            glfw.ERROR_REPORTING = reporting
+        if not ok:
             raise PuppetError(
                 f"puppet edit: cannot open the display {os.environ.get('DISPLAY', '')!r}"
                 f"{f' ({desc.decode() if isinstance(desc, bytes) else desc})' if desc else ''}; "
@@ -178,10 +183,14 @@ class ViewerWindow:
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
         glfw.window_hint(glfw.SAMPLES, max(int(samples), 0))
         glfw.window_hint(glfw.VISIBLE, bool(visible))
-        win = glfw.create_window(int(size[0]), int(size[1]), title, None, None)
-        if win:
-            return win
-        found = self._probe_version()
+        reporting, glfw.ERROR_REPORTING = glfw.ERROR_REPORTING, "ignore"  # we explain failures ourselves
+        try:
+            win = glfw.create_window(int(size[0]), int(size[1]), title, None, None)
+            if win:
+                return win
+            found = self._probe_version()
+        finally:
+            glfw.ERROR_REPORTING = reporting
         glfw.terminate()
         raise PuppetError(
             f"puppet edit: OpenGL 3.3 core is needed, but the display offers {found}; "
