@@ -1,0 +1,109 @@
+"""Shared helpers for the live-session tests: the shipped logs and a transport that gets unplugged."""
+
+from __future__ import annotations
+
+import copy
+import errno
+import time
+from pathlib import Path
+
+import numpy as np
+
+from puppet.devices import registry
+from puppet.devices.base import Chunk, Device, DeviceInfo, Transport
+from puppet.devices.config import DEFAULTS
+from puppet.devices.devlog import LogReader
+
+REPO = Path(__file__).resolve().parents[2]
+WAVE_LOG = REPO / "devices" / "spacemouse" / "spacenavigator-wave.jsonl"
+REACH_LOG = REPO / "devices" / "spacemouse" / "wireless-reach.jsonl.gz"
+
+
+def default_config() -> dict:
+    """The built-in mapping settings (independent of the user's config files)."""
+    return copy.deepcopy(DEFAULTS)
+
+
+def expected_handles(log) -> tuple[np.ndarray, np.ndarray]:
+    """Times (log seconds) and handles of every sample of ``log`` through the default mapping."""
+    from puppet.devices import open as open_device
+    from puppet.devices.mapping import mapping_for
+
+    device = open_device(f"replay:{log}?speed=0")
+    mapping = mapping_for(device, default_config())
+    times, handles = [], []
+    for sample in device:
+        h = mapping.update(sample)
+        if h is not None:
+            times.append(sample.t)
+            handles.append(np.array(h, dtype=float))
+    device.close()
+    return np.array(times), np.array(handles)
+
+
+class UnpluggedTransport(Transport):
+    """A live transport (host-clock stamps, not finite) fed from a log, unplugged once for a while.
+
+    Chunks come every ``interval`` seconds; after ``lose_after`` chunks reading raises
+    ``OSError(ENODEV)`` and reopening fails for ``lost_for`` seconds, as when a USB
+    cable is pulled and pushed back in.
+    """
+
+    finite = False
+
+    def __init__(self, log, lose_after: int, lost_for: float, interval: float = 0.002, limit: int | None = None):
+        self.reader = LogReader(log)
+        self.header = None  # a live device describes itself (no log header to inherit)
+        self.chunks = [c.data for c in self.reader][:limit]
+        self.lose_after = lose_after
+        self.lost_for = lost_for
+        self.interval = interval
+        self.i = 0
+        self.opened = False
+        self.unplugged_until = None
+        self.lost_once = False
+        self._next = 0.0
+
+    def open(self) -> None:
+        if self.unplugged_until is not None and time.monotonic() < self.unplugged_until:
+            raise OSError(errno.ENODEV, "No such device")
+        self.opened = True
+
+    def read(self, timeout: float):
+        if not self.opened:
+            raise OSError(errno.EBADF, "not open")
+        if self.i == self.lose_after and not self.lost_once:
+            self.lost_once = True
+            self.opened = False
+            self.unplugged_until = time.monotonic() + self.lost_for
+            raise OSError(errno.ENODEV, "No such device")
+        if self.i >= len(self.chunks):
+            time.sleep(timeout)
+            return None
+        now = time.monotonic()
+        wait = self._next - now
+        if wait > timeout:
+            time.sleep(max(timeout, 0.0))
+            return None
+        if wait > 0:
+            time.sleep(wait)
+        self._next = time.monotonic() + self.interval
+        data = self.chunks[self.i]
+        self.i += 1
+        return Chunk(time.monotonic(), data)
+
+    def close(self) -> None:
+        self.opened = False
+
+
+def unpluggable_spacemouse(log, lose_after: int, lost_for: float, **kw) -> tuple[Device, UnpluggedTransport]:
+    """A real :class:`Device` with the real SpaceMouse parser over an :class:`UnpluggedTransport`."""
+    transport = UnpluggedTransport(log, lose_after, lost_for, **kw)
+    header = transport.reader.header
+    parser = registry.driver("spacemouse").parser_for(header, {})
+    info = DeviceInfo(kind="spacemouse", spec="spacemouse:/dev/hidraw-test", model="SpaceNavigator",
+                      path="/dev/hidraw-test", vendor_id=0x046D, product_id=0xC626,
+                      protocol=header.get("protocol", ""))
+    device = Device(info, transport, parser, retry_interval=0.05)
+    device.open()
+    return device, transport
