@@ -21,7 +21,7 @@ set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(dirname "$here")"
-cache="${PUPPET_UDEV_CACHE:-${XDG_CACHE_HOME:-$HOME/.cache}/puppet/udev-backports}"
+cache="${PUPPET_UDEV_CACHE:-${XDG_CACHE_HOME:-${HOME:-/tmp}/.cache}/puppet/udev-backports}"
 mirror="${DEBIAN_MIRROR:-http://deb.debian.org/debian}"
 suite="bookworm-backports"
 min_version=254
