@@ -137,9 +137,10 @@ def orthonormalize_into(m, method, scratch):
     good = nx > DEGENERATE and ny > DEGENERATE and nz > DEGENERATE
     converged = False
     if good:
-        x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
-        y0, y1, y2 = y0 / ny, y1 / ny, y2 / ny
-        z0, z1, z2 = z0 / nz, z1 / nz, z2 / nz
+        ix, iy, iz = 1.0 / nx, 1.0 / ny, 1.0 / nz
+        x0, x1, x2 = x0 * ix, x1 * ix, x2 * ix
+        y0, y1, y2 = y0 * iy, y1 * iy, y2 * iy
+        z0, z1, z2 = z0 * iz, z1 * iz, z2 * iz
         for it in range(PAPER_MAX_ITERATIONS + 1):
             xy = x0 * y0 + x1 * y1 + x2 * y2
             yz = y0 * z0 + y1 * z1 + y2 * z2
@@ -160,18 +161,20 @@ def orthonormalize_into(m, method, scratch):
                 good = False
                 break
             # x = (x + u)/2, ... normalized (the halving cancels in the normalization).
-            x0, x1, x2 = x0 + u0 / nu, x1 + u1 / nu, x2 + u2 / nu
-            y0, y1, y2 = y0 + v0 / nv, y1 + v1 / nv, y2 + v2 / nv
-            z0, z1, z2 = z0 + w0 / nw, z1 + w1 / nw, z2 + w2 / nw
+            iu, iv, iw = 1.0 / nu, 1.0 / nv, 1.0 / nw
+            x0, x1, x2 = x0 + u0 * iu, x1 + u1 * iu, x2 + u2 * iu
+            y0, y1, y2 = y0 + v0 * iv, y1 + v1 * iv, y2 + v2 * iv
+            z0, z1, z2 = z0 + w0 * iw, z1 + w1 * iw, z2 + w2 * iw
             nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
             ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
             nz = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
             if not (nx > DEGENERATE and ny > DEGENERATE and nz > DEGENERATE):
                 good = False
                 break
-            x0, x1, x2 = x0 / nx, x1 / nx, x2 / nx
-            y0, y1, y2 = y0 / ny, y1 / ny, y2 / ny
-            z0, z1, z2 = z0 / nz, z1 / nz, z2 / nz
+            ix, iy, iz = 1.0 / nx, 1.0 / ny, 1.0 / nz
+            x0, x1, x2 = x0 * ix, x1 * ix, x2 * ix
+            y0, y1, y2 = y0 * iy, y1 * iy, y2 * iy
+            z0, z1, z2 = z0 * iz, z1 * iz, z2 * iz
     if good:
         # A reflection "converges" to an orthonormal left-handed basis: not a rotation.
         w0, w1, w2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
@@ -250,17 +253,23 @@ def _interpolate_into(x, centers, mu, dirs, coef, kernel, values, phi):
     d1 = x[1] - mu[1]
     d2 = x[2] - mu[2]
     far = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    x0 = x[0]
+    x1 = x[1]
+    x2 = x[2]
     if far > MAX_RADIUS:
         s = MAX_RADIUS / far
         d0 *= s
         d1 *= s
         d2 *= s
+        x0 = mu[0] + d0
+        x1 = mu[1] + d1
+        x2 = mu[2] + d2
     for c in range(k):
         values[c] = coef[n, c]
     for j in range(n):
-        e0 = d0 + mu[0] - centers[j, 0]
-        e1 = d1 + mu[1] - centers[j, 1]
-        e2 = d2 + mu[2] - centers[j, 2]
+        e0 = x0 - centers[j, 0]
+        e1 = x1 - centers[j, 1]
+        e2 = x2 - centers[j, 2]
         dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
         phi[j] = dist if kernel == KERNEL_LINEAR else dist * dist * dist
     for j in range(n):
@@ -364,6 +373,11 @@ def world_one(x, floats, ints, world, ok):
     return bad
 
 
+#: Poses per parallel work item: each item allocates its scratch once, not per pose
+#: (allocating inside the parallel loop costs more than the maths).
+CHUNK = 256
+
+
 @_pjit
 def poses_many(xs, floats, ints, root, rot, ok):
     """Batched :func:`pose_one` over xs (N, 3) in parallel; ``ok`` is (N, m).
@@ -373,13 +387,15 @@ def poses_many(xs, floats, ints, root, rot, ok):
     """
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
     n = xs.shape[0]
+    chunks = (n + CHUNK - 1) // CHUNK
     bad = 0
-    for i in nb.prange(n):
+    for c in nb.prange(chunks):
         values = np.empty(k)
         phi = np.empty(centers.shape[0])
         scratch = np.empty((6, 3))
-        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root[i], rot[i], ok[i], values, phi,
-                          scratch)
+        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+            bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root[i], rot[i], ok[i], values, phi,
+                              scratch)
     return bad
 
 
@@ -388,16 +404,38 @@ def worlds_many(xs, floats, ints, world, ok):
     """Batched :func:`world_one` over xs (N, 3) into world (N, m, 4, 4); ``ok`` is (N, m)."""
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
     n = xs.shape[0]
+    chunks = (n + CHUNK - 1) // CHUNK
     bad = 0
-    for i in nb.prange(n):
+    for c in nb.prange(chunks):
         values = np.empty(k)
         phi = np.empty(centers.shape[0])
         scratch = np.empty((6, 3))
         root = np.empty(3)
         rot = np.empty((m, 3, 3))
-        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root, rot, ok[i], values, phi, scratch)
-        _fk_into(root, rot, parents, offsets, world[i])
+        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
+            bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root, rot, ok[i], values, phi,
+                              scratch)
+            _fk_into(root, rot, parents, offsets, world[i])
     return bad
+
+
+@_jit
+def distance_matrix(centers, power):
+    """‖c_i − c_j‖^power for key positions (n, 3), shape (n, n)."""
+    n = centers.shape[0]
+    out = np.empty((n, n))
+    for i in range(n):
+        out[i, i] = 0.0
+        for j in range(i + 1, n):
+            d0 = centers[i, 0] - centers[j, 0]
+            d1 = centers[i, 1] - centers[j, 1]
+            d2 = centers[i, 2] - centers[j, 2]
+            d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            if power == 3:
+                d = d * d * d
+            out[i, j] = d
+            out[j, i] = d
+    return out
 
 
 @_pjit

@@ -92,8 +92,7 @@ def system_matrix(centers, mu, dirs, kernel: int, smoothing: float) -> np.ndarra
     """The block matrix [[Φ + sλI, P], [Pᵀ, 0]] of size (n + 1 + r)²."""
     n = centers.shape[0]
     q = 1 + dirs.shape[0]
-    dist = np.linalg.norm(centers[:, None, :] - centers[None, :, :], axis=-1)
-    phi = dist if kernel == _kernels.KERNEL_LINEAR else dist**3
+    phi = _kernels.distance_matrix(np.ascontiguousarray(centers), kernel)
     if smoothing:
         sign = -1.0 if kernel == _kernels.KERNEL_LINEAR else 1.0
         phi = phi + sign * smoothing * np.eye(n)
@@ -107,7 +106,33 @@ def system_matrix(centers, mu, dirs, kernel: int, smoothing: float) -> np.ndarra
     return a
 
 
+def _blas_one_thread():
+    """Run the solve on one BLAS thread.
+
+    On the 2-core machines this runs on, multi-threaded OpenBLAS fighting the device
+    loop, the renderer and numba's workers was 3-30x slower (n=256: 317 ms vs 10 ms).
+    """
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
+_CONTROLLER = None
+#: Below this many keys the solve is too small for BLAS threads to matter.
+_THREAD_LIMIT_FROM = 96
+
+
 def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if a.shape[0] >= _THREAD_LIMIT_FROM:
+        with _blas_one_thread():
+            return _solve_any(a, b)
+    return _solve_any(a, b)
+
+
+def _solve_any(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # The system is nonsingular for distinct keys with the span-restricted polynomial;
     # near-duplicates can still make it ill-conditioned, so fall back to least squares
     # rather than ever raising LinAlgError or returning inf/NaN.

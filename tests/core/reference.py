@@ -70,8 +70,13 @@ def world(parents, offsets, root, rotations):
     return np.array(out)
 
 
-def pose_at(rig, x, method="paper"):
-    """(root, rotations, world) at handle x for a puppet.Rig, computed independently."""
+def pose_at(rig, x, method="paper", coefficients=None):
+    """(root, rotations, world) at handle x for a puppet.Rig, computed independently.
+
+    ``coefficients`` = (mu, dirs, coef) evaluates a given fit instead of solving anew:
+    ill-conditioned systems (cubic kernel on collinear keys) amplify rounding in the
+    matrix construction beyond 1e-9, and the evaluation is what is being checked.
+    """
     sk = rig.skeleton
     m = len(sk)
     keys = rig.keys
@@ -81,10 +86,30 @@ def pose_at(rig, x, method="paper"):
     else:
         centers = np.array([k.position for k in keys])
         values = np.array([np.concatenate([k.pose.root, k.pose.rotations.ravel()]) for k in keys])
-        mu, dirs, coef = fit(centers, values, power, rig.smoothing)
+        mu, dirs, coef = coefficients or fit(centers, values, power, rig.smoothing)
         vals = interpolate(np.asarray(x, float), centers, mu, dirs, coef, power)
     root = vals[:3]
     rots = vals[3:].reshape(m, 3, 3)
     if method == "paper":
         rots = np.array([paper_orthonormalize(r) for r in rots])
     return root, rots, world(sk.parents, sk.offsets, root, rots)
+
+
+def term_magnitude(rig, x):
+    """Largest Σ|term| over the channels at x: the floating-point scale of the evaluation.
+
+    For well-conditioned rigs this is about the values themselves; ill-conditioned ones
+    (cubic kernel, collinear keys) sum huge terms that cancel, and rounding scales with them.
+    """
+    model = rig._fitted()
+    if len(rig) == 0:
+        return 1.0
+    power = 1 if rig.kernel == "linear" else 3
+    centers = model.centers
+    n = len(centers)
+    total = np.abs(model.coef[n]).copy()
+    for j in range(n):
+        total += np.linalg.norm(np.asarray(x) - centers[j]) ** power * np.abs(model.coef[j])
+    for d in range(len(model.dirs)):
+        total += abs((np.asarray(x) - model.mu) @ model.dirs[d]) * np.abs(model.coef[n + 1 + d])
+    return float(total.max())

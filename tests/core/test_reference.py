@@ -8,6 +8,14 @@ from conftest import random_rig
 from core import reference
 
 
+def assert_close(actual, desired, terms=1.0):
+    """Equal to 1e-9 of the magnitude involved (the values', or the summed terms')."""
+    desired = np.asarray(desired)
+    scale = max(1.0, terms, float(np.max(np.abs(desired))))
+    err = float(np.max(np.abs(np.asarray(actual) - desired)))
+    assert err <= 1e-9 * scale, f"max difference {err:.3g} > 1e-9 x {scale:.3g}"
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 2**32 - 1),
@@ -24,15 +32,20 @@ def test_kernels_match_reference(seed, m, n, layout, kernel, method):
     worlds = rig.worlds_at(xs)
     poses = rig.poses_at(xs)
     for i, x in enumerate(xs):
-        root, rots, world = reference.pose_at(rig, x, method=method)
+        shared = None
+        if kernel == "cubic" and n:
+            model = rig._fitted()
+            shared = (model.mu, model.dirs, model.coef)
+        root, rots, world = reference.pose_at(rig, x, method=method, coefficients=shared)
         if method == "paper" and rig.unconverged:
             continue  # the reference has no fallback for degenerate matrices
         single = rig.pose_at(x)
-        np.testing.assert_allclose(single.root, root, atol=1e-9, rtol=1e-9)
-        np.testing.assert_allclose(single.rotations, rots, atol=1e-9, rtol=1e-9)
-        np.testing.assert_allclose(poses.rotations[i], rots, atol=1e-9, rtol=1e-9)
-        np.testing.assert_allclose(rig.world_at(x), world, atol=1e-9, rtol=1e-9)
-        np.testing.assert_allclose(worlds[i], world, atol=1e-9, rtol=1e-9)
+        terms = reference.term_magnitude(rig, x)
+        assert_close(single.root, root, terms)
+        assert_close(single.rotations, rots, terms)
+        assert_close(poses.rotations[i], rots, terms)
+        assert_close(rig.world_at(x), world, terms)
+        assert_close(worlds[i], world, terms)
 
 
 def test_batch_equals_single_queries(wave, rng):

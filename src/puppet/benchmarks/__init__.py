@@ -1,0 +1,93 @@
+"""``puppet bench``: timing sections, each a module here with ``run(quick=False) -> dict``.
+
+A section returns ``{"title": str, "rows": [[label, value, note], ...], "json": {...}}``.
+Times are medians over many repetitions (see :func:`median_time`), measured in one
+process so ratios compare like with like. Nothing here is asserted in tests: these
+machines are noisy, and speed is reported, not enforced.
+"""
+
+from __future__ import annotations
+
+import importlib
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+#: Section modules in the order they run; a missing optional one is reported, not fatal.
+SECTIONS = ("core", "ik", "devices", "serial_latency", "hand", "live", "render")
+
+
+def median_time(fn: Callable[[], object], repeat: int = 25, number: int | None = None,
+                budget: float = 0.5) -> float:
+    """Median seconds per call of ``fn``, timing ``number`` calls per sample.
+
+    ``number`` defaults to as many calls as fit in ~budget/repeat seconds, so timer
+    overhead is negligible for microsecond calls.
+    """
+    fn()  # warm (JIT, caches)
+    if number is None:
+        t0 = time.perf_counter()
+        fn()
+        one = max(time.perf_counter() - t0, 1e-7)
+        number = max(1, int(budget / repeat / one))
+    samples = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        samples.append((time.perf_counter() - t0) / number)
+    return float(np.median(samples))
+
+
+def run_sections(names=None, quick: bool = False, progress=None) -> list[dict]:
+    out = []
+    for name in names or SECTIONS:
+        try:
+            module = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as err:
+            out.append({"name": name, "title": name, "rows": [["skipped", "", f"{err.name} not available"]],
+                        "json": {}})
+            continue
+        if progress:
+            progress(name)
+        t0 = time.perf_counter()
+        try:
+            result = module.run(quick=quick)
+        except Exception as err:  # noqa: BLE001 - one broken section must not hide the others
+            result = {"title": name, "rows": [["failed", "", f"{type(err).__name__}: {err}"]], "json": {}}
+        result["name"] = name
+        result["seconds"] = round(time.perf_counter() - t0, 2)
+        out.append(result)
+    return out
+
+
+def format_table(results: list[dict]) -> str:
+    lines = []
+    for res in results:
+        lines.append(f"\n== {res['title']}  ({res.get('seconds', 0):.1f} s)")
+        rows = [[str(c) for c in row] for row in res["rows"]]
+        if not rows:
+            continue
+        widths = [max(len(r[i]) if i < len(r) else 0 for r in rows) for i in range(3)]
+        for r in rows:
+            r = r + [""] * (3 - len(r))
+            lines.append(f"  {r[0]:<{widths[0]}}  {r[1]:>{widths[1]}}  {r[2]}".rstrip())
+    return "\n".join(lines).lstrip("\n")
+
+
+def machine() -> dict:
+    import os
+    import platform
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "numpy": np.__version__}

@@ -1,0 +1,177 @@
+"""Handle → pose speed: puppet's kernels beside the straightforward SciPy pipeline.
+
+Reference workload (issue targets): m = 30 joints, n = 20 keys, one handle query,
+output = world transforms of every joint (interpolate → orthonormalize → FK).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from . import median_time
+
+
+def reference_rig(m: int = 30, n: int = 20, seed: int = 0, method: str = "paper"):
+    """A random rig of m joints (a tree) and n keys spread over a 1 m cube."""
+    from ..rig import Rig
+    from ..rotation import from_axis_angle
+    from ..skeleton import Pose, Skeleton
+
+    rng = np.random.default_rng(seed)
+    parents = [-1] + [int(rng.integers(max(0, j - 4), j)) for j in range(1, m)]
+    offsets = rng.normal(scale=0.15, size=(m, 3))
+    offsets[0] = (0.0, 1.0, 0.0)
+    sk = Skeleton([f"j{i}" for i in range(m)], parents, offsets, name=f"bench{m}")
+    rig = Rig(sk, orthonormalize=method)
+    for p in rng.uniform(-0.5, 0.5, size=(n, 3)) + (0.0, 1.2, 0.4):
+        rot = from_axis_angle(rng.normal(size=(m, 3)), rng.uniform(0, np.pi / 2, size=m))
+        rig.set_key(p, Pose(rng.normal(scale=0.1, size=3) + (0, 1, 0), rot))
+    return rig
+
+
+class ScipyPipeline:
+    """The straightforward way: RBFInterpolator → Rotation.from_matrix → per-joint FK loop."""
+
+    def __init__(self, rig):
+        from scipy.interpolate import RBFInterpolator
+        from scipy.spatial.transform import Rotation
+
+        self.Rotation = Rotation
+        sk = rig.skeleton
+        keys = rig.keys
+        centers = np.array([k.position for k in keys])
+        values = np.array([np.concatenate([k.pose.root, k.pose.rotations.ravel()]) for k in keys])
+        self.rbf = RBFInterpolator(centers, values, kernel="linear", degree=1)
+        self.parents = sk.parents.tolist()
+        self.offsets = sk.offsets
+        self.m = len(sk)
+
+    def world_at(self, x) -> np.ndarray:
+        vals = self.rbf(np.asarray(x, dtype=float)[None])[0]
+        mats = self.Rotation.from_matrix(vals[3:].reshape(self.m, 3, 3)).as_matrix()
+        world = np.empty((self.m, 4, 4))
+        for j, p in enumerate(self.parents):
+            local = np.eye(4)
+            local[:3, :3] = mats[j]
+            local[:3, 3] = vals[:3] if p < 0 else self.offsets[j]
+            world[j] = local if p < 0 else world[p] @ local
+        return world
+
+
+def single_query(m=30, n=20, method="paper", seed=0, budget=0.4) -> float:
+    rig = reference_rig(m, n, seed, method)
+    x = np.array([0.1, 1.25, 0.35])
+    return median_time(lambda: rig.world_at(x), budget=budget)
+
+
+def fit_time(m=30, n=64, seed=1, repeat=15) -> float:
+    """Seconds from a key being moved to the next pose being ready (solve + pack + evaluate)."""
+    rig = reference_rig(m, n, seed)
+    x = np.array([0.0, 1.2, 0.4])
+    rig.world_at(x)
+    base = rig.keys[0].position
+    times = []
+    for i in range(repeat):
+        rig.move_key(0, base + (0.0, 0.0, 1e-3 * (i + 1)))
+        t0 = time.perf_counter()
+        rig.world_at(x)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def startup() -> float:
+    """Wall seconds for a fresh process to import puppet and evaluate its first pose (warm cache)."""
+    code = ("import time; t=time.perf_counter(); import puppet; from puppet import rigs; "
+            "r=rigs.load('wave'); r.world_at([0,1.3,0.4]); print(time.perf_counter()-t)")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    out = []
+    for _ in range(3):
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+        out.append(float(res.stdout.strip().splitlines()[-1]))
+    return float(np.median(out))
+
+
+def cold_compile() -> float:
+    """Seconds for the first pose with an empty JIT cache (a one-time cost)."""
+    import tempfile
+
+    code = ("import time; t=time.perf_counter(); import puppet; from puppet import rigs; "
+            "r=rigs.load('wave'); r.world_at([0,1.3,0.4]); r.worlds_at([[0,1.3,0.4]]); print(time.perf_counter()-t)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
+    return float(res.stdout.strip().splitlines()[-1])
+
+
+def run(quick: bool = False, cold: bool = False) -> dict:
+    rows = []
+    js: dict = {}
+    rig = reference_rig()
+    scipy = ScipyPipeline(rig)
+    polar = reference_rig(method="polar")
+    x = np.array([0.1, 1.25, 0.35])
+    # Honesty check: SciPy's nearest rotations equal ours with "polar".
+    xs = np.random.default_rng(5).uniform(-0.6, 0.6, (20, 3)) + (0, 1.2, 0.4)
+    diff = max(np.abs(scipy.world_at(p) - polar.world_at(p)).max() for p in xs)
+    ours = median_time(lambda: rig.world_at(x), budget=0.6)
+    ours_polar = median_time(lambda: polar.world_at(x), budget=0.4)
+    theirs = median_time(lambda: scipy.world_at(x), repeat=15, budget=0.6)
+    rows += [
+        ["reference workload: m=30 joints, n=20 keys, handle → world transforms", "", ""],
+        ["  puppet, paper orthonormalization", f"{ours * 1e6:.2f} µs", "Rig.world_at, median"],
+        ["  puppet, polar orthonormalization", f"{ours_polar * 1e6:.2f} µs", ""],
+        ["  SciPy RBFInterpolator + Rotation.from_matrix + FK loop", f"{theirs * 1e6:.1f} µs",
+         f"same poses as puppet-polar to {diff:.1e}"],
+        ["  ratio SciPy / puppet (paper)", f"{theirs / ours:.0f}×", "target ≥ 50×, ≤ 10 µs"],
+    ]
+    js.update(single_us=ours * 1e6, single_polar_us=ours_polar * 1e6, scipy_single_us=theirs * 1e6,
+              ratio_vs_scipy=theirs / ours, scipy_max_abs_diff=float(diff))
+
+    n_batch = 20_000 if quick else 100_000
+    xs = np.random.default_rng(6).uniform(-0.6, 0.6, (n_batch, 3)) + (0, 1.2, 0.4)
+    out = np.empty((n_batch, 30, 4, 4))
+    rig.worlds_at(xs[:100])
+    t_out = median_time(lambda: rig.worlds_at(xs, out=out), repeat=5, number=1)
+    t_new = median_time(lambda: rig.worlds_at(xs), repeat=3, number=1)
+    rows += [
+        [f"batch: a take of N={n_batch:,} handles → world transforms", "", f"{os.cpu_count()} threads"],
+        ["  into a reused buffer (worlds_at(xs, out=buf))", f"{n_batch / t_out:,.0f} poses/s", "target ≥ 1,000,000"],
+        ["  into a new array (allocation included)", f"{n_batch / t_new:,.0f} poses/s", ""],
+    ]
+    js.update(batch_poses_per_s=n_batch / t_out, batch_alloc_poses_per_s=n_batch / t_new)
+
+    r64 = fit_time(n=64)
+    r1024 = fit_time(n=1024, repeat=3 if quick else 7)
+    rows += [
+        ["refit after a key moves (solve + first pose), m=30", "", ""],
+        ["  n=64 keys", f"{r64 * 1e3:.3f} ms", "target ≤ 1 ms"],
+        ["  n=1024 keys", f"{r1024 * 1e3:.1f} ms", "target ≤ 100 ms"],
+    ]
+    js.update(refit_ms_n64=r64 * 1e3, refit_ms_n1024=r1024 * 1e3)
+
+    ns = (2, 8, 20, 64, 256) if quick else (2, 8, 20, 64, 256, 1024)
+    ms = (15, 30, 60, 120)
+    rows.append(["scaling: per-query µs / refit ms", "  ".join(f"m={m:<11}" for m in ms), ""])
+    for n in ns:
+        cells = []
+        for m in ms:
+            q = single_query(m, n, budget=0.08)
+            f = fit_time(m, n, repeat=3)
+            cells.append(f"{q * 1e6:6.1f}/{f * 1e3:<6.2f}")
+            js[f"query_us_n{n}_m{m}"] = q * 1e6
+            js[f"fit_ms_n{n}_m{m}"] = f * 1e3
+        rows.append([f"  n={n}", "  ".join(cells), ""])
+
+    s = startup()
+    rows.append(["start-up: import puppet + first pose, fresh process, warm JIT cache", f"{s:.2f} s", "target ≤ 1 s"])
+    js["startup_s"] = s
+    if cold:
+        c = cold_compile()
+        rows.append(["  first ever run (empty JIT cache: compiles once, then cached)", f"{c:.1f} s", ""])
+        js["cold_compile_s"] = c
+    return {"title": "handle → pose (puppet.rig, puppet._kernels)", "rows": rows, "json": js}
