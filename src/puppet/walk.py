@@ -297,6 +297,15 @@ class Walker:
         self.plant_jumps: list[float] = []
         self._plant_heading = self.root[2]
         self._dist = self._distance(local)
+        self._arm()
+
+    def _arm(self) -> None:
+        # A normal step completes only once the foot has come under the body and then
+        # been left a stride behind (or ahead, walking backwards); a foot planted at the
+        # end of its stride (double support) must not hand straight back. Far off the
+        # keys' line a step is forced, relative to where the foot was planted.
+        self._passed = self._dist < 0.5 * self.stride
+        self._forced = max(self.stride, self._dist) + 0.5 * self.stride
 
     # -- geometry ------------------------------------------------------------------
     def _to_world_point(self, local: np.ndarray) -> np.ndarray:
@@ -358,7 +367,10 @@ class Walker:
         self.root = end
         d = self._distance(self.local_handle)
         turned = abs(_wrap(end[2] - self._plant_heading))
-        if d > self.stride and d > self._dist + 1e-12:
+        away = d > self._dist + 1e-12
+        if d < 0.5 * self.stride:
+            self._passed = True
+        if self._passed and d > self.stride and away:
             # Hand over at the instant the foot reached the end of its stride, not at
             # the frame boundary: there the outgoing pose is the last key's, which is
             # the mirror of the incoming first key, so the switch is seamless.
@@ -374,7 +386,8 @@ class Walker:
             self._replant()
             self.root = end
             self._dist = self._distance(self.local_handle)
-        elif turned > self.max_turn:
+        elif turned > self.max_turn or (away and d > self._forced):
+            # Turning on the spot, or pushed off the keys' line (sideways): step anyway.
             self._replant()
         else:
             self._dist = d
@@ -398,6 +411,7 @@ class Walker:
         self.handle = np.array([foot[0], self.ground, foot[2]])
         self._plant_heading = self.root[2]
         self._dist = self._distance(self.local_handle)
+        self._arm()
         self.steps += 1
         # How seamless the hand-over was: the foot's drop onto the ground and the
         # largest change of any joint rotation entry between the two key sets.

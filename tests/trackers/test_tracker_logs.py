@@ -182,3 +182,11 @@ def test_spot_capture_needs_stillness_and_moving_away():
     np.testing.assert_allclose(results[0][1], [0, 0, 0])
     np.testing.assert_allclose(results[1][1], [0.3, 0, 0])
     assert results[1][0] >= 2.5
+
+
+def test_calibrate_refuses_devices_without_positions():
+    logs = sorted((DEV / "spacemouse").glob("*.jsonl*"))
+    if not logs:
+        pytest.skip("no SpaceMouse log shipped yet")
+    with pytest.raises(PuppetError, match="calibrate needs a position device"):
+        run_calibrate("--device", f"replay:{logs[0]}?speed=0")

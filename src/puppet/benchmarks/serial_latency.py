@@ -1,11 +1,14 @@
 """Serial tracker latency over a pty: simulator write → sample in the consumer's hands.
 
-A simulated Liberty streams binary frames at its real 240 Hz (and a line-protocol
-board at 240 Hz) on a pty pair, from a separate process like a real device; the
+A simulated Liberty streams binary frames at its real 240 Hz on a pty pair, from a
+separate process like a real device; the
 real driver (pyserial, the resyncing parser, :class:`~puppet.devices.base.Device`)
 reads them here. For every frame the latency is ``time.monotonic()`` when
 ``Device.read`` returned its sample minus the simulator's ``time.monotonic()`` just
 before it wrote the frame's last byte (one system-wide clock). Target: p99 ≤ 1 ms.
+The pty's own delivery runs in a kernel worker, so on a loaded machine the tail
+mostly measures scheduling; the load average is reported with the numbers. The
+parsers' CPU cost per record is reported beside it.
 """
 
 from __future__ import annotations
@@ -79,23 +82,22 @@ def _parse_cost(protocol: str) -> float:
 
 
 def run(quick: bool = False) -> dict:
-    seconds = 1.0 if quick else 2.5
+    seconds = 1.0 if quick else 2.0
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     rows = []
     flat = {"serial_load_average": round(load, 2)}
-    for protocol, label in (("liberty", "Liberty binary"), ("line", "line protocol")):
-        lat = _measure(protocol, seconds) * 1000.0
-        if len(lat) == 0:
-            rows.append([f"{label} 240 Hz", "n/a", "no samples arrived"])
-            continue
+    lat = _measure("liberty", seconds) * 1000.0
+    if len(lat):
         p50, p99, worst = (float(np.percentile(lat, q)) for q in (50, 99, 100))
-        rows.append([f"{label} 240 Hz p50", f"{p50:.3f} ms", f"{len(lat)} samples, simulator in its own process"])
-        rows.append([f"{label} 240 Hz p99", f"{p99:.3f} ms", "target ≤ 1 ms" + (" (met)" if p99 <= 1 else " (missed)")])
-        rows.append([f"{label} 240 Hz max", f"{worst:.3f} ms", f"load average {load:.1f} on {os.cpu_count()} cores"])
+        rows.append(["Liberty 240 Hz p50", f"{p50:.3f} ms", f"{len(lat)} frames, simulator in its own process"])
+        rows.append(["Liberty 240 Hz p99", f"{p99:.3f} ms", "target ≤ 1 ms" + (" (met)" if p99 <= 1 else " (missed)")])
+        rows.append(["Liberty 240 Hz max", f"{worst:.3f} ms", f"load average {load:.1f} on {os.cpu_count()} cores"])
+        flat.update({"serial_liberty_p50_ms": round(p50, 4), "serial_liberty_p99_ms": round(p99, 4),
+                     "serial_liberty_max_ms": round(worst, 4), "serial_liberty_samples": int(len(lat))})
+    else:
+        rows.append(["Liberty 240 Hz", "n/a", "no frames arrived"])
+    for protocol, label in (("liberty", "Liberty frame"), ("line", "line-protocol line")):
         cost = _parse_cost(protocol)
-        rows.append([f"{label} parse", f"{cost:.1f} µs/record", "CPU in the parser alone"])
+        rows.append([f"{label} parse", f"{cost:.1f} µs", "CPU per record in the parser alone"])
         flat[f"serial_{protocol}_parse_us"] = round(cost, 2)
-        key = "serial_" + protocol
-        flat.update({f"{key}_p50_ms": round(p50, 4), f"{key}_p99_ms": round(p99, 4), f"{key}_max_ms": round(worst, 4),
-                     f"{key}_samples": int(len(lat))})
     return {"title": "Serial tracker latency (pty, write → consumer)", "rows": rows, "json": flat}

@@ -37,7 +37,10 @@ _TRACKING_OPTIONS = ("max_speed", "merge_ratio", "settle", "lost_after")
 
 def installed() -> bool:
     """True when depthai can be imported (without importing it: it is large)."""
-    return importlib.util.find_spec("depthai") is not None
+    try:
+        return importlib.util.find_spec("depthai") is not None
+    except (ImportError, ValueError):
+        return False
 
 
 def status() -> str:

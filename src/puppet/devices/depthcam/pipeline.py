@@ -156,9 +156,8 @@ class OakSource:
         found = [info for info in dai.Device.getAllAvailableDevices()
                  if not self.device_id or self.device_id in (info.getDeviceId(), info.name)]
         if not found:
-            which = f"OAK camera {self.device_id}" if self.device_id else "no OAK camera"
-            raise DeviceError(f"{which} not found; plug it in (USB3), install udev/70-puppet.rules, "
-                              "then see 'puppet devices'")
+            which = f"OAK camera {self.device_id} not found" if self.device_id else "no OAK camera found"
+            raise DeviceError(f"{which}; plug it in (USB3), install udev/70-puppet.rules, then see 'puppet devices'")
         try:
             self._device = dai.Device(found[0])
             self._pipeline = dai.Pipeline(self._device)
