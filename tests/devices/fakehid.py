@@ -43,8 +43,11 @@ class FakeBus:
     def device(self) -> "FakeHandle":
         return FakeHandle(self)
 
-    def feed(self, path: str, reports: list[tuple[float, bytes]]) -> None:
-        """Queue ``(delay since previous, report bytes)`` for ``path``."""
+    def feed(self, path: str, reports: list[tuple[float, bytes | float]]) -> None:
+        """Queue ``(delay since previous, report bytes)`` for ``path``.
+
+        A float instead of bytes unplugs the device for that many seconds.
+        """
         self.reports.setdefault(path, []).extend(reports)
 
     def unplug(self, path: str) -> None:
@@ -100,6 +103,10 @@ class FakeHandle:
             time.sleep(wait)
         queue.pop(0)
         self.next_due = None
+        if isinstance(data, float):  # an unplug lasting `data` seconds, scheduled in the feed
+            self.bus.unplug(self.path)
+            threading.Timer(data, self.bus.plug, args=(self.path,)).start()
+            raise OSError("read error")
         return list(data[:max_length])
 
     def write(self, data) -> int:

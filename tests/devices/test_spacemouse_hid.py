@@ -245,3 +245,24 @@ def test_recorded_reports_with_their_timing_match_the_replay(hidbus):
     # host stamps keep the recorded order and roughly its spacing (no bound on lateness)
     span_live = live[-1].t - live[0].t
     assert span_live >= 0.9 * (chunks[-1].t - chunks[0].t)
+
+
+def test_dump_goes_on_through_an_unplug(hidbus, capsys):
+    import json
+
+    from conftest import run_cli
+
+    hidbus.entries.append(entry(NAV, 0x046D, 0xC626))
+    push = bytes.fromhex("01 5e 01 00 00 00 00")  # full deflection right
+    hidbus.feed(NAV, [(0.016, push)] * 5 + [(0.0, 0.3)] + [(0.016, push)] * 5)
+    code, out, err = run_cli(["dump", f"spacemouse:{NAV}", "--count", "10", "--handle"], capsys)
+    assert code == 0
+    lines = [json.loads(line) for line in out.splitlines()]
+    assert len(lines) == 10
+    assert f"spacemouse:{NAV} lost (read error); retrying" in err
+    assert f"spacemouse:{NAV} is back" in err
+    assert "reconnects 1" in err and "errors 1" in err
+    xs = [line["handle"][0] for line in lines]
+    # the handle moved before and after, and did not fly off while the device was gone
+    assert xs[4] > 0 and xs[9] > xs[5]
+    assert xs[5] - xs[4] < 0.8 * 0.02 + 1e-9  # the gap is not integrated at full speed
