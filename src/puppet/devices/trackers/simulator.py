@@ -17,12 +17,16 @@ reached an open port, exactly what the host should decode from it
 
 from __future__ import annotations
 
+import fcntl
 import os
 import random
 import select
+import struct
+import termios
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -41,6 +45,9 @@ class PtyPort:
     def plug(self) -> None:
         master, slave = os.openpty()
         name = os.ttyname(slave)
+        # Packet mode: the master also learns when the host flushes its input, which
+        # pyserial does at the end of open(); only then is the port really listening.
+        fcntl.ioctl(master, termios.TIOCPKT, struct.pack("i", 1))
         # Only the host side may hold the slave: its POLLHUP then tells "host not open".
         os.close(slave)
         tmp = self.path + ".new"
@@ -64,6 +71,15 @@ class PtyPort:
         p = select.poll()
         p.register(self.master, select.POLLHUP)
         return not any(ev & select.POLLHUP for _, ev in p.poll(0))
+
+    def read(self) -> tuple[bytes, bool]:
+        """One packet from the host: ``(data, host_flushed_its_input)``. Raises OSError."""
+        packet = os.read(self.master, 4097)
+        if not packet:
+            return b"", False
+        if packet[0] == 0:
+            return packet[1:], False
+        return b"", bool(packet[0] & termios.TIOCPKT_FLUSHREAD)
 
     def close(self) -> None:
         self.unplug()
@@ -96,7 +112,7 @@ class _Model:
     rate = 100.0
     terminator: bytes | None = None  # commands end in CR (Liberty) or are single bytes
     streams_always = False
-    boot_delay = 0.0
+    boot_delay = 0.0  # seconds after the host's open() before streaming starts
 
     def __init__(self, stations=(1,)) -> None:
         self.stations = tuple(stations)
@@ -274,7 +290,7 @@ class FlockModel(_Model):
 class LineModel(_Model):
     rate = line.RATE_HZ
     streams_always = True
-    boot_delay = 0.15
+    boot_delay = 0.05  # after the host's open() completed
 
     def __init__(self, stations=(1,), crlf_every: int = 7) -> None:
         self.crlf_every = crlf_every
@@ -395,6 +411,8 @@ class Simulator(threading.Thread):
         self._cmd_buf = bytearray()
         self._last_fault = False
         self._connected_at: float | None = None
+        self._listening = False  # the host opened the port and flushed its input
+        self._listening_at = 0.0
         self.t0 = time.monotonic()
 
     # -- control from the test -------------------------------------------------
@@ -423,6 +441,7 @@ class Simulator(threading.Thread):
             connected = self.port.host_open()
             if not connected:
                 self._connected_at = None
+                self._listening = False
                 next_due = now + period
                 continue
             if self._connected_at is None:
@@ -437,7 +456,7 @@ class Simulator(threading.Thread):
                 continue
             if not self.model.streaming or self.behaviour != "normal":
                 continue
-            if now - self._connected_at < self.model.boot_delay or self.done():
+            if not self._listening or now - self._listening_at < self.model.boot_delay or self.done():
                 continue
             self._emit(now - self.t0)
             if self._pull is not None and len(self.sent) >= self._pull.after:
@@ -452,6 +471,7 @@ class Simulator(threading.Thread):
             self._write(data[: max(1, len(data) // 2)])
             time.sleep(0.1)
         self.port.unplug()
+        self._listening = False
         time.sleep(pull.down)
         self.model.reset()  # a USB tracker loses power with its cable
         self._cmd_buf.clear()
@@ -467,10 +487,13 @@ class Simulator(threading.Thread):
         if not r:
             return
         try:
-            data = os.read(master, 4096)
+            data, flushed = self.port.read()
         except OSError:  # EIO while the host has the port closed
             time.sleep(min(timeout, 0.005) or 0.001)
             return
+        if flushed and not self._listening:
+            self._listening = True
+            self._listening_at = time.monotonic()
         self._cmd_buf += data
         for cmd in self._split(self._cmd_buf):
             self.commands.append(cmd)
@@ -598,6 +621,5 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     import sys
-    from pathlib import Path
 
     sys.exit(main())
