@@ -175,3 +175,13 @@ def test_cli_render_names_the_opengl_found_when_older_than_33(tmp_path):
     line = res.stderr.strip()
     assert "\n" not in line and "3.3" in line and "found OpenGL 3.0" in line
     assert not (tmp_path / "x.png").exists()
+
+
+def test_render_benchmark_section_reports_frame_times():
+    from puppet.benchmarks import render as bench
+
+    res = bench.run(quick=True)
+    assert res["title"] and len(res["rows"]) == 5
+    assert all(len(row) == 3 for row in res["rows"])
+    for field in ("scene_us", "draw_nomsaa_ms", "draw_msaa4_ms", "frame_readback_nomsaa_ms", "frame_readback_msaa4_ms"):
+        assert res["json"][field] > 0

@@ -21,7 +21,8 @@ def register(sub) -> None:
     p.add_argument("rig", nargs="?", metavar="RIG", help="built-in rig name or rig file (default: a new rig)")
     p.add_argument("--character", default="humanoid", help="character of a new rig (default humanoid)")
     p.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH", help="window size (default 1280x720)")
-    p.add_argument("--samples", type=int, default=4, help="multisampling of the window (default 4, 0 = off)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="multisampling of the 3D view (default: 4 on a GPU, 0 on a software renderer)")
     p.set_defaults(func=_edit)
 
     r = sub.add_parser(

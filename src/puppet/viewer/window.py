@@ -117,8 +117,9 @@ class ViewerWindow:
     editor : Editor
     size : (int, int)
         Window size in screen coordinates.
-    samples : int
-        Multisampling of the window's framebuffer.
+    samples : int or None
+        Multisampling of the 3D view; None: 4× on a GPU, off on a software
+        renderer (llvmpipe), where it would triple the frame time.
     visible : bool
         False for tests (the window exists but is not shown).
     gui : bool
@@ -129,7 +130,7 @@ class ViewerWindow:
     and calls :meth:`run` the same way).
     """
 
-    def __init__(self, editor: Editor, size=(1280, 720), samples: int = 4, visible: bool = True,
+    def __init__(self, editor: Editor, size=(1280, 720), samples: int | None = None, visible: bool = True,
                  gui: bool = True, title: str = "puppet"):
         import glfw
         import moderngl
@@ -149,7 +150,7 @@ class ViewerWindow:
                 f"{f' ({desc.decode() if isinstance(desc, bytes) else desc})' if desc else ''}; "
                 "for images without a window use: puppet render RIG --handle X,Y,Z --out frame.png"
             )
-        self.window = self._create_window(size, samples, visible, title)
+        self.window = self._create_window(size, visible, title)
         glfw.make_context_current(self.window)
         glfw.swap_interval(1 if visible else 0)
         moderngl.init_context(_GlfwLoader(glfw))
@@ -157,6 +158,11 @@ class ViewerWindow:
         from .renderer import Renderer
 
         self.renderer = Renderer(self.ctx)
+        if samples is None:
+            name = str(self.ctx.info.get("GL_RENDERER", "")).lower()
+            samples = 0 if any(s in name for s in ("llvmpipe", "softpipe", "swrast")) else 4
+        self.samples = min(max(int(samples), 0), self.ctx.max_samples)
+        self._msaa = None
         self.camera = Camera()
         self.show_help = False
         self.should_quit = False
@@ -173,7 +179,7 @@ class ViewerWindow:
         self._install_callbacks()
 
     # -- setup ------------------------------------------------------------------------
-    def _create_window(self, size, samples, visible, title):
+    def _create_window(self, size, visible, title):
         glfw = self.glfw
         glfw.default_window_hints()
         glfw.window_hint(glfw.CONTEXT_CREATION_API, glfw.EGL_CONTEXT_API)
@@ -181,7 +187,7 @@ class ViewerWindow:
         glfw.window_hint(glfw.CONTEXT_VERSION_MINOR, 3)
         glfw.window_hint(glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE)
         glfw.window_hint(glfw.OPENGL_FORWARD_COMPAT, True)
-        glfw.window_hint(glfw.SAMPLES, max(int(samples), 0))
+        glfw.window_hint(glfw.SAMPLES, 0)  # multisampling happens in our own framebuffer
         glfw.window_hint(glfw.VISIBLE, bool(visible))
         reporting, glfw.ERROR_REPORTING = glfw.ERROR_REPORTING, "ignore"  # we explain failures ourselves
         try:
@@ -462,24 +468,39 @@ class ViewerWindow:
         self._time = now
         self.editor.update(dt)
         fb = target if target is not None else self.ctx.screen
-        fb.use()
         # The view's rectangle in framebuffer pixels (HiDPI: framebuffer ≠ window size).
         fw, fh = fb.size if target is not None else self.framebuffer_size
         ww, wh = self.size
         sx, sy = fw / ww, fh / wh
         vx, vy, vw, vh = self.view_rect
+        draw_fb = self._multisampled((fw, fh)) if self.samples > 1 else fb
+        draw_fb.use()
         self.renderer.draw(self.editor.scene(), self.camera, (round(vw * sx), round(vh * sy)),
                            offset=(round(vx * sx), round((wh - vy - vh) * sy)))
+        if draw_fb is not fb:
+            self.ctx.copy_framebuffer(fb, draw_fb)
+            fb.use()
         if self.panel is not None:
             self.panel.draw()
         if target is None:
             glfw.swap_buffers(self.window)
         self.frame_time = glfw.get_time() - now
 
+    def _multisampled(self, size):
+        """The multisampled framebuffer the 3D view is drawn into, resized with the window."""
+        if self._msaa is None or self._msaa[0] != size:
+            if self._msaa is not None:
+                for obj in self._msaa[1:]:
+                    obj.release()
+            color = self.ctx.renderbuffer(size, 4, samples=self.samples)
+            depth = self.ctx.depth_renderbuffer(size, samples=self.samples)
+            self._msaa = (size, self.ctx.framebuffer([color], depth), color, depth)
+        return self._msaa[1]
+
     def capture(self) -> np.ndarray:
         """Draw one frame (scene and panel) off screen and return it, ``(H, W, 3) uint8``."""
         w, h = self.framebuffer_size
-        fbo = self.ctx.simple_framebuffer((w, h), components=3)
+        fbo = self.ctx.simple_framebuffer((w, h), components=4)  # same format as the MSAA buffer it resolves
         try:
             self.frame(0.0, target=fbo)
             data = fbo.read(components=3, alignment=1)
@@ -506,12 +527,16 @@ class ViewerWindow:
             self.panel.shutdown()
             self.panel = None
         self.renderer.release()
+        if self._msaa is not None:
+            for obj in self._msaa[1:]:
+                obj.release()
+            self._msaa = None
         if self.window is not None:
             glfw.destroy_window(self.window)
             self.window = None
 
 
-def run(rig, path=None, size=(1280, 720), samples: int = 4) -> int:
+def run(rig, path=None, size=(1280, 720), samples: int | None = None) -> int:
     """Open the window for ``rig`` (from file ``path`` or a built-in) and run until closed."""
     editor = Editor(rig, path)
     window = ViewerWindow(editor, size=size, samples=samples,

@@ -1,0 +1,92 @@
+"""Benchmark section: viewer frame time off screen (EGL) at 1280×720, humanoid with 20 keys.
+
+Measures what one displayed frame costs on this machine: evaluating the pose at the
+handle and building the scene, drawing it (with and without 4× multisampling), and
+reading the pixels back (what video export pays on top).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+SIZE = (1280, 720)
+KEYS = 20
+
+
+def _rig():
+    from .. import characters
+    from ..rig import Rig
+    from ..rotation import from_axis_angle
+    from ..skeleton import Pose
+
+    sk = characters.load("humanoid")
+    rng = np.random.default_rng(7)
+    rig = Rig(sk)
+    rest = sk.rest_pose()
+    for _ in range(KEYS):
+        axes = rng.normal(size=(len(sk), 3))
+        rots = from_axis_angle(axes, rng.uniform(-0.6, 0.6, len(sk)))
+        rig.set_key(rng.uniform([-0.6, 0.4, -0.2], [0.6, 1.9, 0.8]), Pose(rest.root, rots))
+    return rig
+
+
+def _median_ms(fn, frames: int) -> float:
+    fn()  # warm (shader compile, buffer growth, JIT)
+    times = []
+    for i in range(frames):
+        t = time.perf_counter()
+        fn(i)
+        times.append(time.perf_counter() - t)
+    return float(np.median(times) * 1000)
+
+
+def run(quick: bool = False) -> dict:
+    from ..viewer.camera import Camera
+    from ..viewer.renderer import OffscreenRenderer
+    from ..viewer.scene import build_scene
+
+    frames = 4 if quick else 10
+    rig = _rig()
+    t = np.linspace(0, 2 * np.pi, frames + 1)
+    handles = np.stack([0.5 * np.cos(t), 1.2 + 0.4 * np.sin(2 * t), 0.3 + 0.2 * np.sin(t)], 1)
+    cam = Camera().frame_all(build_scene(rig, handles[0]).bounds_points(), aspect=SIZE[0] / SIZE[1])
+
+    scene_ms = _median_ms(lambda i=0: build_scene(rig, handles[i % len(handles)]), frames * 10)
+    scene = build_scene(rig, handles[0])
+
+    rows, out = [], {}
+    for samples in (0, 4):
+        r = OffscreenRenderer(SIZE, samples=samples)
+        r._framebuffers(SIZE)
+
+        def draw(i=0):
+            r._target.use()
+            r.renderer.draw(scene, cam, SIZE)
+            r.ctx.finish()
+
+        def draw_read(i=0):
+            r.render_scene(build_scene(rig, handles[i % len(handles)]), cam, SIZE)
+
+        with r.ctx:
+            renderer_name = str(r.ctx.info.get("GL_RENDERER", "?")).split(" (")[0]
+            d = _median_ms(draw, frames)
+        f = _median_ms(draw_read, frames)
+        r.release()
+        tag = f"msaa{samples}" if samples else "nomsaa"
+        msaa = f"{samples}x MSAA" if samples else "no MSAA"
+        rows.append([f"draw 1280x720, {msaa}", f"{d:.1f} ms", f"{1000 / d:.0f} fps on {renderer_name}"])
+        rows.append([f"pose + draw + readback, {msaa}", f"{f:.1f} ms", "one exported video frame"])
+        out[f"draw_{tag}_ms"] = round(d, 3)
+        out[f"frame_readback_{tag}_ms"] = round(f, 3)
+    rows.insert(0, ["pose at handle + scene (20 keys, 17 joints)", f"{scene_ms * 1000:.0f} µs", "CPU, per frame"])
+    out["scene_us"] = round(scene_ms * 1000, 1)
+    return {"title": "Viewer frame time (off-screen EGL, humanoid, 20 keys)", "rows": rows, "json": out}
+
+
+if __name__ == "__main__":  # pragma: no cover
+    res = run()
+    print(res["title"])
+    for label, value, note in res["rows"]:
+        print(f"  {label:45s} {value:>10s}  {note}")
