@@ -107,6 +107,25 @@ def test_pulled_cable_recovers_without_losing_received_samples(collect_samples, 
     assert device.stats.skipped == 1
 
 
+@pytest.mark.parametrize("protocol", ["fastrak", "flock"])
+def test_switched_off_tracker_is_set_up_again_when_it_returns(collect_samples, exact, simulator, port_path, protocol):
+    """The port stays (RS-232 behind a USB adapter) but the tracker goes silent and
+    comes back in its power-on state: silence counts as a loss, the reopen sends the
+    set-up again, streaming resumes."""
+    sim = simulator(protocol, limit=150)
+    sim.power_cycle_after(60, down=1.2)
+    device = trackers.open_spec(f"{protocol}:{port_path}", {"retry": "0.1", "stall": "0.5"})
+    with device:
+        got, states = collect_samples(device, sim)
+        last_error = device.last_error
+    assert states[:3] == ["ok", "lost", "ok"], states
+    assert "no data for 0.5 s" in last_error
+    exact(got, sim.sent)
+    stream = {"fastrak": b"C", "flock": b"@"}[protocol]
+    assert sim.commands.count(stream) == 2, "continuous output was asked for again after the power cycle"
+    assert device.stats.reconnects == 1 and device.stats.skipped == 0
+
+
 @pytest.mark.parametrize("protocol", ["fastrak", "patriot", "flock", "line"])
 def test_tracker_that_never_answers_is_a_timeout_error(simulator, port_path, protocol):
     simulator(protocol, behaviour="silent")

@@ -31,6 +31,8 @@ group       Flock group mode (address byte): 0/1   0
 timeout     seconds to wait for the first record   2
 dtr, rts    modem lines before opening: 0/1        line: dtr=0; others: unchanged
 retry       seconds between reopen attempts        0.5
+stall       seconds of silence that count as a     1 (0 = never)
+            loss (then the set-up is sent again)
 =========== ====================================== =================================
 
 Samples: ``Sample(kind="tracker", t=arrival, device_t=device clock or None,
@@ -54,7 +56,7 @@ MODELS = {
     "flock": "Ascension Flock of Birds",
     "line": "line-protocol tracker",
 }
-_COMMON = {"baud", "station", "timeout", "dtr", "rts", "retry"}
+_COMMON = {"baud", "station", "timeout", "dtr", "rts", "retry", "stall"}
 OPTIONS = {
     "fastrak": _COMMON | {"units", "format"},
     "liberty": _COMMON | {"units"},
@@ -124,6 +126,8 @@ class _Settings:
         self.baud = int(_number(options, "baud", 115200, where, int))
         self.timeout = _number(options, "timeout", 2.0, where)
         self.retry = _number(options, "retry", 0.5, where)
+        self.stall = 1.0 if options.get("stall") in (None, "") else (
+            0.0 if options.get("stall") == "0" else _number(options, "stall", 1.0, where))
         self.units = options.get("units", "cm").lower()
         if self.units in ("inch", "inches"):
             self.units = "in"
@@ -210,6 +214,7 @@ def open_spec(target: str, options: dict[str, str]) -> Device:
         timeout=settings.timeout,
         dtr=settings.dtr,
         rts=settings.rts,
+        stall=settings.stall,
     )
     info = DeviceInfo(kind="tracker", spec=where, model=MODELS[protocol], path=port, protocol=parser.protocol)
     device = Device(info, transport, parser, retry_interval=settings.retry)

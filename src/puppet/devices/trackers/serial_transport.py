@@ -31,6 +31,8 @@ from ...errors import DeviceError
 from ..base import Chunk, Parser, Transport
 
 READ_SIZE = 4096
+#: seconds a reopen after a loss waits for the first record (per attempt)
+REOPEN_TIMEOUT = 0.3
 
 
 @dataclass(frozen=True)
@@ -79,7 +81,14 @@ class SerialTransport(Transport):
     probe_parser : callable
         Makes a fresh parser used to recognize the first valid record.
     timeout : float
-        Seconds to wait for that record.
+        Seconds to wait for that record on the first open. Reopening after a loss
+        waits at most :data:`REOPEN_TIMEOUT` per attempt, so a session's read loop is
+        not held up while the tracker is still away.
+    stall : float
+        Seconds without any byte after which a streaming port counts as lost
+        (``read`` raises ``OSError``): an RS-232 cable pulled behind a USB adapter,
+        or a tracker that was switched off and on and forgot its set-up. The
+        reopen then sends the set-up again. 0 disables.
     dtr, rts : bool or None
         Modem-line levels applied before opening (None leaves pyserial's default).
     """
@@ -95,6 +104,7 @@ class SerialTransport(Transport):
         timeout: float = 2.0,
         dtr: bool | None = None,
         rts: bool | None = None,
+        stall: float = 1.0,
     ) -> None:
         self.port = port
         self.baud = int(baud)
@@ -103,6 +113,9 @@ class SerialTransport(Transport):
         self.handshake = handshake
         self.probe_parser = probe_parser
         self.timeout = float(timeout)
+        self.stall = float(stall)
+        self._opened_once = False
+        self._last_rx = 0.0
         self.dtr = dtr
         self.rts = rts
         self._ser = None
@@ -131,7 +144,9 @@ class SerialTransport(Transport):
         self._poll.register(ser.fileno(), select.POLLIN | select.POLLERR | select.POLLHUP)
         self._held = []
         try:
-            self._run_handshake()
+            self._run_handshake(self.timeout if not self._opened_once else min(self.timeout, REOPEN_TIMEOUT))
+            self._opened_once = True
+            self._last_rx = time.monotonic()
         except OSError as err:
             self._drop()
             raise DeviceError(f"{self.model} on {self.port}: the port failed during set-up ({_reason(err)})") from None
@@ -175,7 +190,15 @@ class SerialTransport(Transport):
     def read(self, timeout: float) -> Chunk | None:
         if self._held:
             return self._held.pop(0)
-        return self._read_raw(timeout)
+        chunk = self._read_raw(timeout)
+        now = time.monotonic()
+        if chunk is not None:
+            self._last_rx = now
+        elif self.stall and now - self._last_rx > self.stall:
+            raise OSError(
+                f"{self.port}: no data for {self.stall:g} s (tracker switched off, cable out, or it lost its set-up)"
+            )
+        return chunk
 
     def _read_raw(self, timeout: float) -> Chunk | None:
         ser = self._ser
@@ -196,7 +219,7 @@ class SerialTransport(Transport):
     def _send(self, data: bytes) -> None:
         self._ser.write(data)
 
-    def _run_handshake(self) -> None:
+    def _run_handshake(self, timeout: float) -> None:
         hs = self.handshake
         ser = self._ser
         # Made first: a parser may warm up (JIT) in its constructor, not on the clock.
@@ -213,11 +236,11 @@ class SerialTransport(Transport):
         if hs.probe:
             self._send(hs.probe)
         received = 0
-        deadline = time.monotonic() + self.timeout
+        deadline = time.monotonic() + timeout
         while True:
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise DeviceError(self._no_answer(received))
+                raise DeviceError(self._no_answer(received, timeout))
             chunk = self._read_raw(min(remaining, 0.05))
             if chunk is None:
                 continue
@@ -228,15 +251,15 @@ class SerialTransport(Transport):
         if hs.stream:
             self._send(hs.stream)
 
-    def _no_answer(self, received: int) -> str:
+    def _no_answer(self, received: int, timeout: float) -> str:
         where = f"{self.model} on {self.port} ({self.protocol}, {self.baud} Bd)"
         if received:
             return (
                 f"{where}: received {received} bytes but no valid {self.protocol} record within "
-                f"{self.timeout:g} s; a baud mismatch (set ?baud= to the tracker's rate) or the wrong protocol?"
+                f"{timeout:g} s; a baud mismatch (set ?baud= to the tracker's rate) or the wrong protocol?"
             )
         return (
-            f"{where}: no answer to the set-up commands within {self.timeout:g} s; check that the tracker is "
+            f"{where}: no answer to the set-up commands within {timeout:g} s; check that the tracker is "
             f"powered and connected, and its baud rate (?baud=)"
         )
 

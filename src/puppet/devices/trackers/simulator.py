@@ -349,6 +349,7 @@ class _Pull:
     after: int
     down: float
     cut: bool
+    unplug: bool = True
 
 
 class Simulator(threading.Thread):
@@ -420,6 +421,12 @@ class Simulator(threading.Thread):
         """After ``records`` intact records, pull the cable for ``down`` seconds."""
         self._pull = _Pull(records, down, cut)
 
+    def power_cycle_after(self, records: int, down: float = 1.5) -> None:
+        """After ``records`` intact records, switch off for ``down`` seconds (the port
+        stays, as with a USB adapter in front of an RS-232 tracker); the tracker comes
+        back in its power-on state, not streaming."""
+        self._pull = _Pull(records, down, cut=False, unplug=False)
+
     def done(self) -> bool:
         return self.limit > 0 and len(self.sent) >= self.limit
 
@@ -470,13 +477,29 @@ class Simulator(threading.Thread):
             data, _ = self.model.records(time.monotonic() - self.t0, self.motion)[-1]
             self._write(data[: max(1, len(data) // 2)])
             time.sleep(0.1)
-        self.port.unplug()
-        self._listening = False
-        time.sleep(pull.down)
+        if pull.unplug:
+            self.port.unplug()
+            self._listening = False
+            time.sleep(pull.down)
+        else:
+            # Switched off: deaf and mute, but the port stays.
+            off_until = time.monotonic() + pull.down
+            while time.monotonic() < off_until and not self._halt.is_set():
+                self._drain(0.02)
         self.model.reset()  # a USB tracker loses power with its cable
         self._cmd_buf.clear()
-        self.port.plug()
+        if pull.unplug:
+            self.port.plug()
         self.pulls += 1
+
+    def _drain(self, timeout: float) -> None:
+        """Read and forget what the host sends (a switched-off tracker)."""
+        master = self.port.master
+        if master is not None and select.select([master], [], [], timeout)[0]:
+            try:
+                self.port.read()
+            except OSError:
+                time.sleep(timeout)
 
     def _read_commands(self, timeout: float) -> None:
         master = self.port.master
