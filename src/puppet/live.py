@@ -50,7 +50,9 @@ from __future__ import annotations
 import errno
 import math
 import os
+import queue
 import shutil
+import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -221,6 +223,47 @@ class Status:
 # ---------------------------------------------------------------------------------
 # The session
 # ---------------------------------------------------------------------------------
+class _BackgroundLog:
+    """Hands raw chunks to a :class:`~puppet.devices.devlog.LogWriter` on its own thread.
+
+    Writing a record is a system call per chunk, and on a journalling file system a
+    ``write`` can stall for milliseconds while another file is ``fsync``-ed (the
+    take's flush). Queueing costs about a microsecond, so the sample path never
+    waits for the disk; the thread writes each chunk as soon as it is queued, so a
+    crash loses at most the chunks of the last moment.
+    """
+
+    def __init__(self, writer):
+        self.writer = writer
+        self.error: Exception | None = None
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name=f"devlog {writer.path.name}", daemon=True)
+        self._thread.start()
+
+    def write(self, chunk) -> None:
+        self._queue.put(chunk)
+
+    def _run(self) -> None:
+        while True:
+            chunk = self._queue.get()
+            if chunk is None:
+                return
+            if self.error is not None:
+                continue
+            try:
+                self.writer.write(chunk)
+            except (OSError, ValueError) as err:
+                self.error = err
+
+    def close(self) -> None:
+        """Write what is queued, then close the log (raises the first write error, if any)."""
+        self._queue.put(None)
+        self._thread.join()
+        self.writer.close()
+        if self.error is not None:
+            raise self.error
+
+
 class _Recording:
     """One take being recorded: the take writer, the raw log writer and the clock origin."""
 
@@ -326,14 +369,7 @@ class LiveSession:
         self._arrival = time.perf_counter()
         rec = self._recording
         if rec is not None and rec.devlog is not None:
-            try:
-                rec.devlog.write(chunk)
-            except (OSError, ValueError) as err:
-                # The take matters more than its raw log: stop the log, keep the take going.
-                rec.devlog_error = f"{rec.devlog_path}: cannot write the device log ({_reason(err)}); " \
-                                   f"the take goes on without it"
-                self._close_devlog(rec)
-                self.notify(rec.devlog_error)
+            rec.devlog.write(chunk)
 
     # -- the loop ----------------------------------------------------------------------
     def step(self, timeout: float = 0.02) -> bool:
@@ -513,7 +549,7 @@ class LiveSession:
         t0 = time.monotonic() if self.host_clock else self._last_device_t
         try:
             header = _devlog.header_for(self.device)
-            devlog = _devlog.LogWriter(log_path, header, sidecar=info.kind == "depthcam", t0=t0)
+            devlog = _BackgroundLog(_devlog.LogWriter(log_path, header, sidecar=info.kind == "depthcam", t0=t0))
         except OSError as err:
             devlog = None
             self.notify(f"{log_path}: cannot record the device log ({_reason(err)}); recording the take without it")
@@ -559,12 +595,19 @@ class LiveSession:
         try:
             log.close()
         except (OSError, ValueError) as err:
-            self.notify(f"{rec.devlog_path}: cannot finish the device log ({_reason(err)})")
+            if rec.devlog_error is None:
+                rec.devlog_error = f"{rec.devlog_path}: cannot finish the device log ({_reason(err)})"
+                self.notify(rec.devlog_error)
 
     def _check_disk(self) -> None:
         rec = self._recording
         if rec is None:
             return
+        if rec.devlog is not None and rec.devlog.error is not None and rec.devlog_error is None:
+            # The take matters more than its raw log: the log stops, the take goes on.
+            rec.devlog_error = (f"{rec.devlog_path}: cannot write the device log ({_reason(rec.devlog.error)}); "
+                                f"the take goes on without it")
+            self.notify(rec.devlog_error)
         err = rec.writer.error
         if err != rec.reported_error:
             rec.reported_error = err

@@ -1,0 +1,92 @@
+"""``puppet bench`` section: the live loop's added latency, arrival → pose ready, at 240 Hz.
+
+A SpaceMouse log re-timed to 240 reports per second (the shipped demo log's reports,
+one every 1/240 s) is replayed in real time (``replay:LOG?speed=1``) through a
+:class:`puppet.live.LiveSession` driving the ``wave`` rig *while recording a take
+and its raw device log*, i.e. the whole per-sample path of ``puppet live --record``:
+raw listener (device log) → parser → rate mapping → ``Rig.pose_at`` → take writer.
+Each sample's arrival (the transport handing over the raw chunk) and pose-ready
+times come from the session's own :class:`puppet.live.LatencyLog`. Target: p99 ≤ 1 ms.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+RATE = 240.0
+TARGET_P99_MS = 1.0
+
+
+def _log_240hz(folder: Path, seconds: float) -> Path:
+    from ..cli.demo import demo_log
+    from ..devices.base import Chunk
+    from ..devices.devlog import LogReader, LogWriter
+
+    reader = LogReader(demo_log())
+    reports = [c.data for c in reader]
+    # Skip the silent start so every report moves the handle.
+    n = int(seconds * RATE)
+    path = folder / "bench-240hz.jsonl"
+    header = dict(reader.header)
+    header["source"] = "puppet bench: the demo log's reports re-timed to 240 Hz"
+    with LogWriter(path, header, t0=0.0) as log:
+        for i in range(n):
+            log.write(Chunk(i / RATE, reports[i % len(reports)]))
+    return path
+
+
+def _measure(log: Path, folder: Path, rig, record: bool) -> tuple[np.ndarray, float]:
+    """Added latency per sample (ms, warm samples only) and the achieved rate (Hz)."""
+    from .. import devices
+    from ..cli.demo import demo_config
+    from ..live import LiveSession
+
+    device = devices.open(f"replay:{log}?speed=1")
+    session = LiveSession(device, rig, config=demo_config(), take_path=folder / "bench.take.jsonl")
+    if record:
+        session.start_recording()
+    session.run()
+    session.close()
+    added = session.latency.added() * 1e3
+    arrivals = session.latency.data[:, 0]
+    rate = (len(arrivals) - 1) / (arrivals[-1] - arrivals[0]) if len(arrivals) > 1 else 0.0
+    # The first samples pay one-off costs (first allocations, caches); a live
+    # session is warm by the time it matters.
+    return added[min(24, len(added) // 10):], float(rate)
+
+
+def run(quick: bool = False) -> dict:
+    from .. import rigs
+    from . import median_time
+
+    seconds = 1.0 if quick else 2.0
+    rig = rigs.load("wave")
+    rig.pose_at(np.array([0.1, 1.3, 0.4]))
+    results = {}
+    with tempfile.TemporaryDirectory(prefix="puppet-bench-live-") as tmp:
+        folder = Path(tmp)
+        log = _log_240hz(folder, seconds)
+        for record in (False, True):
+            results[record] = _measure(log, folder, rig, record)
+    pose_us = median_time(lambda: rig.pose_at(np.array([0.1, 1.3, 0.4])), repeat=15, budget=0.3) * 1e6
+    rows, out = [], {}
+    for record, name in ((True, "recording"), (False, "not recording")):
+        added, rate = results[record]
+        p50, p99, pmax = (float(np.percentile(added, 50)), float(np.percentile(added, 99)), float(added.max()))
+        ok = "meets" if p99 <= TARGET_P99_MS else "MISSES"
+        rows += [
+            [f"{name}: samples", f"{len(added)}", f"{seconds:g} s replayed at {rate:.0f} Hz (target {RATE:.0f} Hz)"],
+            [f"{name}: added latency p50", f"{p50:.3f} ms", "arrival → pose ready (parse, mapping, rig"
+             + (", take, raw log)" if record else ")")],
+            [f"{name}: added latency p99", f"{p99:.3f} ms", f"{ok} the p99 ≤ {TARGET_P99_MS:g} ms target"],
+            [f"{name}: added latency max", f"{pmax:.3f} ms", "worst sample (a busy machine's scheduling shows here)"],
+        ]
+        key = "live_rec" if record else "live"
+        out.update({f"{key}_samples": int(len(added)), f"{key}_rate_hz": rate, f"{key}_added_p50_ms": p50,
+                    f"{key}_added_p99_ms": p99, f"{key}_added_max_ms": pmax})
+    rows.append(["Rig.pose_at alone", f"{pose_us:.1f} µs", "wave rig, 17 joints, 6 keys"])
+    out["live_pose_at_us"] = float(pose_us)
+    return {"title": "live loop latency (240 Hz SpaceMouse replay)", "rows": rows, "json": out}
