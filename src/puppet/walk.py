@@ -51,6 +51,9 @@ __all__ = [
 
 #: The reflection that swaps the character's left (+X) and right (−X).
 MIRROR = np.diag([-1.0, 1.0, 1.0])
+#: A step is forced when the stance leg's top-to-foot distance passes this fraction of
+#: its reach: beyond it IK cannot keep the foot on the handle.
+MAX_STRETCH = 0.995
 
 _SIDES = [
     (re.compile(r"^l_"), "l_", re.compile(r"^r_"), "r_"),
@@ -218,6 +221,13 @@ class Walker:
     max_turn : float
         A step also completes when the body has turned this far (radians) since the
         foot was planted (turning on the spot).
+    min_stance : float
+        Seconds a foot planted by a *forced* step (turning on the spot, pushed
+        sideways, leg over-stretched) stays planted at least before the next forced
+        step; the ordinary gait is not limited.
+        Keeps the feet from shuffling every frame when the body is moved in a way the
+        keys do not cover (the built-in rig has no side-step keys: pushed sideways, its
+        planted foot slides instead).
 
     Attributes
     ----------
@@ -244,7 +254,7 @@ class Walker:
     """
 
     def __init__(self, rig, feet=("l_ankle", "r_ankle"), *, root=(0.0, 0.0, 0.0), stance: int = 0,
-                 max_turn: float = 0.6):
+                 max_turn: float = 0.6, min_stance: float = 0.2):
         sk = rig.skeleton
         if len(rig) < 2:
             raise PuppetError(f"walking rig {getattr(rig, 'name', '') or ''!r}: needs at least 2 keys, has {len(rig)}")
@@ -275,6 +285,13 @@ class Walker:
             raise PuppetError("walking rig: its ground keys (the lowest ones) are less than 2 cm apart;"
                               " set keys with the foot ahead of and behind the body")
         self.max_turn = float(max_turn)
+        self.min_stance = float(min_stance)
+        self._chains = {j: sk.chain(j) for j in range(len(sk))}
+        self._tops = []
+        for r, f in zip(self.rigs, self._foot_index):
+            top = sk.index(r.ik.chain[0])
+            path = self._chains[f][self._chains[f].index(top) + 1:]
+            self._tops.append((top, float(sum(np.linalg.norm(sk.offsets[j]) for j in path))))
         self.reset(root, stance)
 
     def reset(self, root=(0.0, 0.0, 0.0), stance: int = 0, start: str = "ahead") -> None:
@@ -297,6 +314,7 @@ class Walker:
         self.plant_jumps: list[float] = []
         self._plant_heading = self.root[2]
         self._dist = self._distance(local)
+        self._forced_plant = False
         self._arm()
 
     def _arm(self) -> None:
@@ -304,6 +322,7 @@ class Walker:
         # been left a stride behind (or ahead, walking backwards); a foot planted at the
         # end of its stride (double support) must not hand straight back. Far off the
         # keys' line a step is forced, relative to where the foot was planted.
+        self._age = 0.0
         self._passed = self._dist < 0.5 * self.stride
         self._forced = max(self.stride, self._dist) + 0.5 * self.stride
 
@@ -362,15 +381,15 @@ class Walker:
         if not (np.all(np.isfinite(v)) and math.isfinite(dt) and math.isfinite(turn_rate)) or dt < 0:
             raise PuppetError(f"walking: dt, root velocity and turn rate must be finite (dt ≥ 0),"
                               f" got dt={dt}, velocity={v.tolist()}, turn={turn_rate}")
+        self._age += dt
         start = self.root.copy()
         end = self._advance(start, v, turn_rate, dt)
         self.root = end
         d = self._distance(self.local_handle)
-        turned = abs(_wrap(end[2] - self._plant_heading))
         away = d > self._dist + 1e-12
         if d < 0.5 * self.stride:
             self._passed = True
-        if self._passed and d > self.stride and away:
+        if d > self.stride and away and (self._passed or self._other_would_approach(start)):
             # Hand over at the instant the foot reached the end of its stride, not at
             # the frame boundary: there the outgoing pose is the last key's, which is
             # the mirror of the incoming first key, so the switch is seamless.
@@ -384,14 +403,62 @@ class Walker:
                     lo = mid
             self.root = self._advance(start, v, turn_rate, dt * hi)
             self._replant()
+            self._forced_plant = False
             self.root = end
             self._dist = self._distance(self.local_handle)
-        elif turned > self.max_turn or (away and d > self._forced):
-            # Turning on the spot, or pushed off the keys' line (sideways): step anyway.
-            self._replant()
-        else:
-            self._dist = d
-        return self.pose()
+            return self.pose()
+        local = self.local_pose()
+        turned = abs(_wrap(end[2] - self._plant_heading))
+        if turned > self.max_turn or (away and (d > self._forced or self._stretch(local) > MAX_STRETCH)):
+            # Turning on the spot, pushed off the keys' line, or about to over-stretch
+            # the stance leg (the foot would slide): step, if the other leg is better
+            # placed. (Pushed sideways from double support, neither is: then the foot
+            # slides rather than the feet shuffling every frame.)
+            if (not self._forced_plant or self._age >= self.min_stance) and self._other_is_better(local):
+                self._replant()
+                self._forced_plant = True
+                return self.pose()
+        self._dist = d
+        return to_world(end, local)
+
+    def _other_is_better(self, local_pose: Pose) -> bool:
+        other = 1 - self.stance
+        q = self._point(local_pose, self._foot_index[other])
+        q[1] = self.ground
+        rig_pose = self.rigs[other].pose_at(q)
+        top, reach = self._tops[other]
+        theirs = float(np.linalg.norm(q - self._point(rig_pose, top)) / reach)
+        return theirs < min(self._stretch(local_pose), MAX_STRETCH) - 0.01
+
+    def _point(self, local_pose: Pose, joint: int) -> np.ndarray:
+        """Origin of ``joint`` in the ground frame (forward kinematics down its chain only)."""
+        sk = self.skeleton
+        g = local_pose.rotations[0]
+        p = local_pose.root.copy()
+        for j in self._chains[joint][1:]:
+            p = p + g @ sk.offsets[j]
+            g = g @ local_pose.rotations[j]
+        return p
+
+    def _stretch(self, local_pose: Pose) -> float:
+        """Distance from the stance leg's top joint to the handle, over the leg's reach."""
+        top, reach = self._tops[self.stance]
+        return float(np.linalg.norm(self.local_handle - self._point(local_pose, top)) / reach)
+
+    def _other_would_approach(self, start: np.ndarray) -> bool:
+        """Would the other foot, planted now, move toward its mid-stance as the body goes on?"""
+        other = 1 - self.stance
+        q = self._point(self.local_pose(), self._foot_index[other])
+        q_world = self._to_world_point(q)
+        n = self._neutral[other]
+        before = local_handle(start, q_world)
+        # Its motion relative to the body must point at its mid-stance (within 60°):
+        # pushed sideways at double support, both feet only graze their stride
+        # circles, and handing over would flip back and forth every frame.
+        mx, mz = q[0] - before[0], q[2] - before[2]
+        tx, tz = n[0] - q[0], n[1] - q[2]
+        dot = mx * tx + mz * tz
+        return dot > 0.5 * math.hypot(mx, mz) * math.hypot(tx, tz)
 
     @staticmethod
     def _advance(root: np.ndarray, v: np.ndarray, turn_rate: float, dt: float) -> np.ndarray:
@@ -406,7 +473,7 @@ class Walker:
         """The step is complete: plant the handle under the other foot, at ground height."""
         other = 1 - self.stance
         before = self.local_pose()
-        foot = self.skeleton.positions(to_world(self.root, before))[self._foot_index[other]]
+        foot = self._to_world_point(self._point(before, self._foot_index[other]))
         self.stance = other
         self.handle = np.array([foot[0], self.ground, foot[2]])
         self._plant_heading = self.root[2]
