@@ -290,3 +290,28 @@ def test_mapping_for_picks_by_kind_and_mode():
     assert isinstance(mapping_for("depthcam", {}).filter, OneEuroFilter)
     with pytest.raises(PuppetError, match="mode"):
         mapping_for("spacemouse", {"spacemouse": {"mode": "joystick"}})
+
+
+def test_one_euro_matches_the_papers_algorithm():
+    """Oracle: the per-axis pseudo-code of Casiez et al. 2012, with the vector speed for the cutoff."""
+    import math
+
+    def alpha(rate, cutoff):
+        tau = 1.0 / (2 * math.pi * cutoff)
+        return 1.0 / (1.0 + tau * rate)
+
+    rng = np.random.default_rng(5)
+    t = np.cumsum(rng.uniform(0.004, 0.012, 200))
+    x = np.cumsum(rng.normal(0, 0.01, (200, 3)), axis=0)
+    f = OneEuroFilter(min_cutoff=1.5, beta=0.3, d_cutoff=2.0)
+    got = np.array([f.filter(ti, xi) for ti, xi in zip(t, x, strict=True)])
+    x_hat, dx_hat = x[0].copy(), np.zeros(3)
+    want = [x_hat.copy()]
+    for i in range(1, 200):
+        rate = 1.0 / (t[i] - t[i - 1])
+        dx = (x[i] - x_hat) * rate
+        dx_hat = dx_hat + alpha(rate, 2.0) * (dx - dx_hat)
+        cutoff = 1.5 + 0.3 * np.linalg.norm(dx_hat)
+        x_hat = x_hat + alpha(rate, cutoff) * (x[i] - x_hat)
+        want.append(x_hat.copy())
+    np.testing.assert_allclose(got, np.array(want), rtol=1e-12, atol=1e-14)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import re
 
+import numba
 import numpy as np
 
 from ..errors import FileFormatError, PuppetError
@@ -38,6 +39,8 @@ from .base import Sample
 AXIS_NAMES = ("tx", "ty", "tz", "rx", "ry", "rz")
 DEFAULT_AXES = {"x": "tx", "y": "-tz", "z": "ty"}
 DEFAULT_BUTTONS = {0: "set_key", 1: "record"}
+_EYE = np.eye(3)
+_NO_BOUNDS = np.zeros((2, 3))
 _AXIS_RE = re.compile(r"^\s*([+-]?)\s*(tx|ty|tz|rx|ry|rz)\s*$")
 
 
@@ -76,11 +79,6 @@ class OneEuroFilter:
         self._x: np.ndarray | None = None
         self._dx: np.ndarray | None = None
 
-    @staticmethod
-    def _alpha(dt: float, cutoff) -> np.ndarray:
-        tau = 1.0 / (2.0 * math.pi * cutoff)
-        return 1.0 / (1.0 + tau / dt)
-
     def filter(self, t: float, x) -> np.ndarray:
         """Filter one sample.
 
@@ -95,25 +93,39 @@ class OneEuroFilter:
         -------
         ndarray, same shape as ``x``
         """
-        x = np.asarray(x, dtype=float)
+        x = np.asarray(x, dtype=np.float64)
         if self._t is None or self._x is None or self._x.shape != x.shape:
             self._t, self._x, self._dx = t, x.copy(), np.zeros_like(x)
             return x.copy()
         dt = t - self._t
         if dt <= 0:
             return self._x.copy()  # a repeated timestamp carries no new information
-        dx = (x - self._x) / dt
-        a_d = self._alpha(dt, self.d_cutoff)
-        dx_hat = self._dx + a_d * (dx - self._dx)
-        # One cutoff for the whole vector (from its speed) keeps the path's shape.
-        cutoff = self.min_cutoff + self.beta * float(np.linalg.norm(dx_hat))
-        a = self._alpha(dt, cutoff)
-        x_hat = self._x + a * (x - self._x)
-        self._t, self._x, self._dx = t, x_hat, dx_hat
-        return x_hat.copy()
+        x_hat, dx_hat = _one_euro_step(np.ascontiguousarray(x).ravel(), self._x.ravel(), self._dx.ravel(), dt,
+                                       self.min_cutoff, self.beta, self.d_cutoff)
+        self._t, self._x, self._dx = t, x_hat.reshape(x.shape), dx_hat.reshape(x.shape)
+        return self._x.copy()
 
     def to_dict(self) -> dict:
         return {"min_cutoff": self.min_cutoff, "beta": self.beta, "d_cutoff": self.d_cutoff}
+
+
+@numba.njit(cache=True)
+def _one_euro_step(x, x_prev, dx_prev, dt, min_cutoff, beta, d_cutoff):
+    """One One Euro update of a flat vector; returns (filtered x, filtered speed)."""
+    tau_d = 1.0 / (2.0 * math.pi * d_cutoff)
+    a_d = 1.0 / (1.0 + tau_d / dt)
+    dx_hat = np.empty_like(x)
+    speed2 = 0.0
+    for i in range(x.size):
+        dx_hat[i] = dx_prev[i] + a_d * ((x[i] - x_prev[i]) / dt - dx_prev[i])
+        speed2 += dx_hat[i] * dx_hat[i]
+    # One cutoff for the whole vector (from its speed) keeps the path's shape.
+    cutoff = min_cutoff + beta * math.sqrt(speed2)
+    a = 1.0 / (1.0 + 1.0 / (2.0 * math.pi * cutoff) / dt)
+    x_hat = np.empty_like(x)
+    for i in range(x.size):
+        x_hat[i] = x_prev[i] + a * (x[i] - x_prev[i])
+    return x_hat, dx_hat
 
 
 # -- calibration -----------------------------------------------------------------------
@@ -266,6 +278,27 @@ def axis_matrix(axes: dict | None = None) -> np.ndarray:
     return m
 
 
+@numba.njit(cache=True)
+def _shape1(v, dead_zone, curve):
+    """The response of one axis value; the one implementation behind :func:`shape`."""
+    m = (abs(v) - dead_zone) / (1.0 - dead_zone)
+    if m <= 0.0:
+        return 0.0
+    if m > 1.0:
+        m = 1.0
+    if curve != 1.0:
+        m = m**curve
+    return m if v > 0.0 else -m
+
+
+@numba.njit(cache=True)
+def _shape_flat(values, dead_zone, curve):
+    out = np.empty_like(values)
+    for i in range(values.size):
+        out[i] = _shape1(values[i], dead_zone, curve)
+    return out
+
+
 def shape(values, dead_zone: float = 0.05, curve: float = 2.0) -> np.ndarray:
     """Dead zone then power response: ``sign(v) · ((|v| − dz) / (1 − dz))^curve``, 0 inside.
 
@@ -277,17 +310,52 @@ def shape(values, dead_zone: float = 0.05, curve: float = 2.0) -> np.ndarray:
         Fraction of full deflection that reads as zero (cap noise, a resting hand).
     curve : float
         Exponent ≥ 1; 1 is linear, 2 gives fine control near the centre.
+
+    Returns
+    -------
+    ndarray, the shape of ``values``
     """
-    v = np.asarray(values, dtype=float)
-    mag = np.abs(v)
-    mag -= dead_zone
-    mag /= 1.0 - dead_zone
-    # maximum/minimum rather than clip: this runs per report and clip's overhead dominates
-    np.maximum(mag, 0.0, out=mag)
-    np.minimum(mag, 1.0, out=mag)
-    if curve != 1.0:
-        mag **= curve
-    return np.copysign(mag, v)
+    v = np.asarray(values, dtype=np.float64)
+    return _shape_flat(np.ascontiguousarray(v).ravel(), float(dead_zone), float(curve)).reshape(v.shape)
+
+
+@numba.njit(cache=True)
+def _cap_velocity(axes, matrix, rotation, dead_zone, curve, scale, shaped):
+    """``scale · rotation @ matrix @ shape(axes)`` for one report, (3,); fills ``shaped`` (6,)."""
+    for i in range(6):
+        shaped[i] = _shape1(axes[i], dead_zone, curve)
+    view = np.zeros(3)
+    for r in range(3):
+        acc = 0.0
+        for c in range(6):
+            acc += matrix[r, c] * shaped[c]
+        view[r] = acc
+    out = np.empty(3)
+    for r in range(3):
+        out[r] = scale * (rotation[r, 0] * view[0] + rotation[r, 1] * view[1] + rotation[r, 2] * view[2])
+    return out
+
+
+@numba.njit(cache=True)
+def _rate_step(handle, v0, v1, dt, ramp, hold_left, lo, hi, clamp):
+    """Handle after ``dt`` s: trapezoid v0→v1 when ``ramp``, else v0 held for ≤ ``hold_left`` s.
+
+    Returns the new handle (3,) and whether the held velocity ran out.
+    """
+    out = np.empty(3)
+    expired = False
+    if ramp and hold_left >= dt:
+        for i in range(3):
+            out[i] = handle[i] + 0.5 * (v0[i] + v1[i]) * dt
+    else:
+        h = dt if hold_left >= dt else hold_left
+        expired = hold_left < dt
+        for i in range(3):
+            out[i] = handle[i] + v0[i] * h
+    if clamp:
+        for i in range(3):
+            out[i] = min(max(out[i], lo[i]), hi[i])
+    return out, expired
 
 
 def unshape(values, dead_zone: float = 0.05, curve: float = 2.0) -> np.ndarray:
@@ -350,14 +418,14 @@ class _CapMapping(Mapping):
         self.camera = np.eye(3)
         self.bounds = None if bounds is None else np.array(bounds, dtype=float).reshape(2, 3)
 
-    def _direction(self, axes) -> np.ndarray:
-        """Shaped deflection in the scene frame, (3,), each component in [−1, 1]."""
-        shaped = shape(axes, self.dead_zone, self.curve)
+    def _direction(self, axes, scale: float = 1.0) -> np.ndarray:
+        """Shaped deflection in the scene frame times ``scale``, (3,)."""
+        rotation = self.camera if self.frame == "camera" else _EYE
+        shaped = np.empty(6)
+        v = _cap_velocity(np.asarray(axes, dtype=np.float64), self.axes, np.asarray(rotation, dtype=np.float64),
+                          self.dead_zone, self.curve, float(scale), shaped)
         for name, (index, sign) in self.controls.items():
             self.control_values[name] = float(sign * shaped[index]) if index >= 0 else 0.0
-        v = self.axes @ shaped
-        if self.frame == "camera":
-            v = self.camera @ v
         return v
 
     def _clamp(self, p: np.ndarray) -> np.ndarray:
@@ -423,17 +491,15 @@ class RateMapping(_CapMapping):
         dt = t - self._t
         if dt <= 0:
             return
-        v0 = self.velocity
         hold_left = math.inf
         if self.hold_timeout > 0 and self._t_report is not None:
             hold_left = max(self._t_report + self.hold_timeout - self._t, 0.0)
-        step = dt
-        if v_new is not None and dt <= self.ramp_limit and hold_left >= step:
-            self.handle = self._clamp(self.handle + 0.5 * (v0 + v_new) * step)
-        else:
-            self.handle = self._clamp(self.handle + v0 * min(step, hold_left))
-            if hold_left < step:
-                self.velocity = np.zeros(3)
+        ramp = v_new is not None and dt <= self.ramp_limit
+        bounds = self.bounds if self.bounds is not None else _NO_BOUNDS
+        self.handle, expired = _rate_step(self.handle, self.velocity, self.velocity if v_new is None else v_new,
+                                          dt, ramp, hold_left, bounds[0], bounds[1], self.bounds is not None)
+        if expired:
+            self.velocity = np.zeros(3)
         self._t = t
 
     def advance(self, t: float) -> np.ndarray:
@@ -452,7 +518,7 @@ class RateMapping(_CapMapping):
         if sample.axes is None:
             return None
         self._buttons(sample)
-        v_new = self.gain * self._direction(sample.axes)
+        v_new = self._direction(sample.axes, self.gain)
         self._integrate(sample.t, v_new)
         self.velocity = v_new
         self._t_report = sample.t
@@ -480,7 +546,7 @@ class PositionMapping(_CapMapping):
         if sample.axes is None:
             return None
         self._buttons(sample)
-        self.handle = self._clamp(self.centre + self.scale * self._direction(sample.axes))
+        self.handle = self._clamp(self.centre + self._direction(sample.axes, self.scale))
         return self.handle
 
 
