@@ -162,16 +162,17 @@ class Hand:
 
 # -- kernels -------------------------------------------------------------------------
 @numba.njit(cache=True)
-def _histogram(depth, y0, y1, x0, x1, lo, hi, excl, cell):
+def _histogram(depth, y0, y1, x0, x1, lo, hi, excl, cell, colcell):
     """Counts of depths in [lo, hi] mm in 10 mm bins, on every other pixel of every
     other row (the nearest-surface search needs no more), skipping excluded cells."""
     hist = np.zeros((hi - lo) // _BIN_MM + 1, np.int64)
     for y in range(y0, y1, 2):
         cy = (y - y0) // cell
+        row = depth[y]
         for x in range(x0, x1, 2):
-            d = np.int32(depth[y, x])
+            d = np.int32(row[x])
             if d >= lo and d <= hi:
-                if not excl[cy, (x - x0) // cell]:
+                if not excl[cy, colcell[x - x0]]:
                     hist[(d - lo) // _BIN_MM] += 1
     return hist
 
@@ -185,36 +186,35 @@ def _find(parent, i):
 
 
 @numba.njit(cache=True)
-def _groups(depth, y0, y1, x0, x1, lo, hi, excl, cell):
-    """Group in-band pixels on the cell grid.
-
-    Returns ``labels (ny, nx)`` (−1 = none), ``n``, and ``stats (n, 9)``: in-band pixel
-    count, sum u, sum v, cell bounds x0, y0, x1, y1 (end exclusive), no-depth pixels
-    in the group's cells and all pixels in them.
-    """
-    ny = (y1 - y0 + cell - 1) // cell
-    nx = (x1 - x0 + cell - 1) // cell
-    inband = np.zeros((ny, nx), np.int32)
+def _cell_holes(depth, y0, y1, x0, x1, cell, colcell, ny, nx):
+    """Per cell: no-depth pixels, counted on every other pixel of every other row, ×4."""
     holes = np.zeros((ny, nx), np.int32)
-    total = np.zeros((ny, nx), np.int32)
-    sumx = np.zeros((ny, nx), np.int64)
-    sumy = np.zeros((ny, nx), np.int64)
-    colcell = np.empty(x1 - x0, np.int64)
-    for x in range(x1 - x0):
-        colcell[x] = x // cell
+    for y in range(y0, y1, 2):
+        cy = (y - y0) // cell
+        row = depth[y]
+        for x in range(x0, x1, 2):
+            if row[x] == 0:
+                holes[cy, colcell[x - x0]] += 4
+    return holes
+
+
+@numba.njit(cache=True)
+def _groups(depth, y0, y1, x0, x1, lo, hi, excl, cell, colcell, holes, total):
+    """Group the pixels with depth in [lo, hi] mm on the cell grid (8-connected).
+
+    Returns ``labels (ny, nx)`` (−1 = none), ``n``, and ``stats (n, 7)``: in-band pixel
+    count, cell bounds x0, y0, x1, y1 (end exclusive), no-depth pixels in the group's
+    cells and all pixels in them.
+    """
+    ny, nx = total.shape
+    inband = np.zeros((ny, nx), np.int32)
     for y in range(y0, y1):
         cy = (y - y0) // cell
         row = depth[y]
         for x in range(x0, x1):
-            cx = colcell[x - x0]
-            d = np.int32(row[x])
-            total[cy, cx] += 1
-            if d == 0:
-                holes[cy, cx] += 1
-            elif d >= lo and d <= hi:
-                inband[cy, cx] += 1
-                sumx[cy, cx] += x
-                sumy[cy, cx] += y
+            d = row[x]
+            if d >= lo and d <= hi:
+                inband[cy, colcell[x - x0]] += 1
     on = np.zeros((ny, nx), np.bool_)
     for cy in range(ny):
         for cx in range(nx):
@@ -245,23 +245,21 @@ def _groups(depth, y0, y1, x0, x1, lo, hi, excl, cell):
                     root_label[r] = n
                     n += 1
                 labels[cy, cx] = root_label[r]
-    stats = np.zeros((n, 9), np.float64)
+    stats = np.zeros((n, 7), np.float64)
     for k in range(n):
-        stats[k, 3] = nx
-        stats[k, 4] = ny
+        stats[k, 1] = nx
+        stats[k, 2] = ny
     for cy in range(ny):
         for cx in range(nx):
             k = labels[cy, cx]
             if k >= 0:
                 stats[k, 0] += inband[cy, cx]
-                stats[k, 1] += sumx[cy, cx]
-                stats[k, 2] += sumy[cy, cx]
-                stats[k, 3] = min(stats[k, 3], cx)
-                stats[k, 4] = min(stats[k, 4], cy)
-                stats[k, 5] = max(stats[k, 5], cx + 1)
-                stats[k, 6] = max(stats[k, 6], cy + 1)
-                stats[k, 7] += holes[cy, cx]
-                stats[k, 8] += total[cy, cx]
+                stats[k, 1] = min(stats[k, 1], cx)
+                stats[k, 2] = min(stats[k, 2], cy)
+                stats[k, 3] = max(stats[k, 3], cx + 1)
+                stats[k, 4] = max(stats[k, 4], cy + 1)
+                stats[k, 5] += holes[cy, cx]
+                stats[k, 6] += total[cy, cx]
     return labels, n, stats
 
 
@@ -390,7 +388,13 @@ class HandExtractor:
         excl = np.zeros((ny, nx), np.bool_)
         lo, hi = int(round(s.near * 1000)), int(round(s.far * 1000))
         hands: list[Hand] = []
-        first = self._find(depth, K, (x0, y0, x1, y1), lo, hi, excl)
+        colcell = np.arange(x1 - x0) // s.cell
+        sizes_y = np.minimum(s.cell, (y1 - y0) - np.arange(ny) * s.cell)
+        sizes_x = np.minimum(s.cell, (x1 - x0) - np.arange(nx) * s.cell)
+        total = np.outer(sizes_y, sizes_x).astype(np.int32)
+        holes = np.minimum(_cell_holes(depth, y0, y1, x0, x1, s.cell, colcell, ny, nx), total)
+        cells = (colcell, holes, total)
+        first = self._find(depth, K, (x0, y0, x1, y1), lo, hi, excl, cells)
         if first is None:
             return hands
         hands.append(first[0])
@@ -400,7 +404,7 @@ class HandExtractor:
             excl |= _dilate(labels == k)
             far2 = min(hi, int(round(first[0].position[2] * 1000 + s.second_band * 1000)))
             for _ in range(3):
-                found = self._find(depth, K, (x0, y0, x1, y1), lo, far2, excl, True)
+                found = self._find(depth, K, (x0, y0, x1, y1), lo, far2, excl, cells, True)
                 if found is None:
                     break
                 hand, labels, k, touches = found
@@ -410,22 +414,23 @@ class HandExtractor:
                 excl |= _dilate(labels == k)
         return hands
 
-    def _find(self, depth, K, box, lo, hi, excl, check_touch=False):
+    def _find(self, depth, K, box, lo, hi, excl, cells, check_touch=False):
         """Nearest compact group in [lo, hi] mm; (hand, labels, k[, touches]) or None."""
         s = self.settings
         x0, y0, x1, y1 = box
+        colcell, holes_c, total_c = cells
         fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
         skip = excl
         start_mm = lo
         for _ in range(6):
-            hist = _histogram(depth, y0, y1, x0, x1, start_mm, hi, skip, s.cell)
+            hist = _histogram(depth, y0, y1, x0, x1, start_mm, hi, skip, s.cell, colcell)
             cum = np.cumsum(hist)
             start = int(np.searchsorted(cum, max(1, s.min_pixels // 4)))  # the histogram sees 1 pixel in 4
             if start >= hist.size:
                 return None
             zn = start_mm + start * _BIN_MM
             band_hi = min(hi, zn + _BIN_MM + int(round(s.band * 1000)))
-            labels, n, stats = _groups(depth, y0, y1, x0, x1, zn, band_hi, skip, s.cell)
+            labels, n, stats = _groups(depth, y0, y1, x0, x1, zn, band_hi, skip, s.cell, colcell, holes_c, total_c)
             k = int(np.argmax(stats[:, 0])) if n else -1
             if k >= 0 and stats[k, 0] * (zn / 1000.0) ** 2 / (fx * fy) >= s.min_area:
                 break
@@ -436,19 +441,19 @@ class HandExtractor:
                 return None
         else:
             return None
-        count, su, sv, bx0, by0, bx1, by1, holes, total = stats[k]
+        count, bx0, by0, bx1, by1, holes, total = stats[k]
         if count < s.min_pixels:
             return None
-        cbox = stats[k, 3:7].astype(np.int64)
-        u, v = su / count, sv / count
+        cbox = stats[k, 1:5].astype(np.int64)
         z = _median_depth(depth, y0, y1, x0, x1, zn, band_hi, labels, k, s.cell, cbox)
+        u = v = None
         for _ in range(2):
             # the palm is the part of the blob around its median depth; a half-width
             # of 25 mm (or the band, if narrower) keeps a palm tilted by 30°
             half = min(25.0, s.band * 500.0)
             n, u2, v2, z2 = _refine(depth, y0, y1, x0, x1, int(z - half), int(z + half) + 1, labels, k, s.cell,
                                     cbox)
-            if n < s.min_pixels:
+            if n < s.min_pixels and u is not None:
                 break
             u, v, z = u2, v2, z2
         area = count * (z / 1000.0) ** 2 / (fx * fy)
