@@ -197,3 +197,16 @@ def test_gzip_log_is_flushed_by_the_timer_during_silence(tmp_path):
         time.sleep(0.05)
     log.close()
     assert len(chunks) == 4
+
+
+def test_a_full_disk_is_an_error_not_silence(tmp_path):
+    import os
+
+    if not os.path.exists("/dev/full"):
+        pytest.skip("needs /dev/full")
+    link = tmp_path / "full.jsonl"
+    link.symlink_to("/dev/full")
+    with pytest.raises(OSError):
+        log = LogWriter(link, HEADER)
+        for c in chunks_at():
+            log.write(c)

@@ -158,6 +158,7 @@ class LogWriter:
         self._lock = threading.Lock()
         self._dirty = False
         self._closed = False
+        self._error: OSError | None = None
         self._gzip = is_gzip_name(self.path)
         self._raw = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         if self._gzip:
@@ -198,6 +199,9 @@ class LogWriter:
         with self._lock:
             if self._closed:
                 raise ValueError(f"{self.path}: log is closed")
+            if self._error is not None:
+                raise OSError(self._error.errno, f"{self.path}: cannot write the device log: "
+                              f"{self._error.strerror or self._error}")
             self._stream.write(line.encode() + b"\n")
             self._dirty = True
             self.count += 1
@@ -229,7 +233,11 @@ class LogWriter:
             with self._lock:
                 if self._closed:
                     return
-                self._flush_locked()
+                try:
+                    self._flush_locked()
+                except OSError as err:  # e.g. disk full: reported by the next write
+                    self._error = err
+                    return
 
     def close(self) -> None:
         """Flush and close (the gzip trailer is written here)."""
