@@ -168,8 +168,12 @@ class LogWriter:
             self._stream = self._raw
         if sidecar:
             sidecar_dir(self.path).mkdir(parents=True, exist_ok=True)
-        self._put(json.dumps(header, separators=(", ", ": ")))
-        self._flush_now()
+        try:
+            self._put(json.dumps(header, separators=(", ", ": ")))
+            self._flush_now()
+        except (OSError, TypeError, ValueError):
+            self._raw.close()
+            raise
         self._stop = threading.Event()
         self._timer = threading.Thread(target=self._flush_loop, name="devlog-flush", daemon=True)
         self._timer.start()
