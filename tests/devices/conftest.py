@@ -39,33 +39,9 @@ def config_home(tmp_path, monkeypatch):
 
 
 def run_cli(argv, capsys):
-    """Run ``puppet ARGV`` in-process; returns (exit code, stdout, stderr)."""
-    import argparse
-    import importlib
-
+    """Run ``puppet ARGV`` in-process through the real entry point; (exit code, stdout, stderr)."""
     from puppet import cli
 
-    try:
-        parser = cli.build_parser()
-    except ModuleNotFoundError as err:
-        # Another command group not written yet; build the parser from the ones that exist.
-        if not str(getattr(err, "name", "")).startswith("puppet.cli."):
-            raise
-        parser = argparse.ArgumentParser(prog="puppet")
-        sub = parser.add_subparsers(dest="command")
-        for name in cli.COMMAND_MODULES:
-            try:
-                importlib.import_module(name).register(sub)
-            except ModuleNotFoundError:
-                continue
-        original = cli.build_parser
-        cli.build_parser = lambda: parser
-        try:
-            code = cli.main(list(argv))
-        finally:
-            cli.build_parser = original
-        out = capsys.readouterr()
-        return code, out.out, out.err
     code = cli.main(list(argv))
     out = capsys.readouterr()
     return code, out.out, out.err
