@@ -717,3 +717,32 @@ def take_poses(take, rig=None) -> Pose:
     if take.roots is None:
         return local
     return to_world(take.roots, local)
+
+
+def main(argv=None) -> int:
+    """``python -m puppet.walk``: simulate the demo walk, report foot sliding, optionally save the take."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m puppet.walk", description=demo_walk.__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=8.0, help="duration (default 8)")
+    ap.add_argument("--fps", type=float, default=60.0, help="frames per second (default 60)")
+    ap.add_argument("--out", help="write the walk as a take file (JSON Lines), e.g. demo-walk.take.jsonl")
+    args = ap.parse_args(argv)
+    try:
+        w = demo_walk(args.seconds, args.fps)
+        s = foot_sliding(w)
+        print(f"{w.steps} steps, {w.distance:.2f} m in {w.times[-1]:.1f} s; stance foot slide: max"
+              f" {s['max_mm']:.4f} mm, mean {s['mean_mm']:.4f} mm over {s['stances']} stances;"
+              f" planting gap ≤ {s['plant_gap_mm']:.2f} mm")
+        if args.out:
+            print(f"wrote {walk_take(w).save(args.out)}")
+    except PuppetError as err:
+        import sys
+
+        print(f"puppet.walk: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -299,3 +299,27 @@ def test_batch_matches_single_solves():
     assert np.isnan(info.error[3]) and np.all(info.error[np.arange(n) != 3] < 0.5)
     with pytest.raises(ValueError, match="12 targets"):
         ik.solve_batch(sk, poses[:5], e, None, targets)
+
+
+def test_lamp_head_and_a_chain_that_includes_the_root():
+    lamp = characters.load("lamp")
+    e = lamp.index("head")
+    chain = ik.validate_chain(lamp, e, None)
+    assert [lamp.joints[j] for j in chain] == ["swivel", "lower_arm", "upper_arm"]
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        goal = lamp.rest_pose()
+        goal.rotations[chain] = _random_rotations(rng, len(chain), 1.0)
+        target = lamp.positions(goal)[e]
+        got = ik.solve(lamp, lamp.rest_pose(), e, chain, target)
+        assert np.linalg.norm(lamp.positions(got)[e] - target) <= TOL
+    # The root may bend too when named: the whole figure turns about the pelvis.
+    sk = HUMANOID
+    e = sk.index("l_ankle")
+    with_root = ik.validate_chain(sk, e, ["pelvis", "l_hip", "l_knee"])
+    seed = sk.rest_pose()
+    target = sk.positions(seed)[e] + [0.3, 0.2, 0.4]
+    got = ik.solve(sk, seed, e, with_root, target)
+    assert np.linalg.norm(sk.positions(got)[e] - target) <= TOL
+    assert np.array_equal(got.root, seed.root)
+    assert not np.allclose(got.rotations[0], np.eye(3))
