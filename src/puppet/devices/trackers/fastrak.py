@@ -25,7 +25,6 @@ import struct
 
 import numpy as np
 
-from ... import rotation
 from ..base import Sample
 from .framing import INVALID, NEED_MORE, StreamParser, plausible_pose
 
@@ -91,7 +90,11 @@ class FastrakAsciiParser(_FastrakParser):
 
     def __init__(self, units: str = "cm", stations: tuple[int, ...] | None = None) -> None:
         super().__init__(units, stations)
-        # The conversion is JIT-compiled: load it now, not while the first record waits.
+        # Imported here: the conversions are JIT-compiled, which listing ports need not
+        # wait for; and warmed now, not while the first record waits.
+        from ... import rotation
+
+        self._rotation = rotation
         rotation.to_quaternion(np.eye(3))
 
     def decode(self, buf, j, t):
@@ -105,8 +108,8 @@ class FastrakAsciiParser(_FastrakParser):
             return INVALID, None
         vals = [float(m.group(k)) for k in range(3, 9)]
         position = np.array(vals[:3]) * self.scale
-        mat = rotation.from_euler(np.radians(vals[3:]), "ZYX")
-        orientation = rotation.to_quaternion(mat)
+        mat = self._rotation.from_euler(np.radians(vals[3:]), "ZYX")
+        orientation = self._rotation.to_quaternion(mat)
         return ASCII_LEN, self._sample(t, int(m.group(1)), chr(m.group(2)[0]), position, orientation)
 
 
