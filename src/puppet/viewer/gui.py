@@ -116,7 +116,7 @@ class Panel:
     def draw(self) -> None:
         imgui = self.imgui
         imgui.set_current_context(self.context)
-        self.impl.process_inputs()
+        self._process_inputs()
         imgui.new_frame()
         try:
             self._panel()
@@ -126,6 +126,20 @@ class Panel:
         finally:
             imgui.render()
         self.impl.render(imgui.get_draw_data())
+
+    def _process_inputs(self) -> None:
+        """Display size and frame time for imgui, from the window's cached sizes.
+
+        (The backend's own version asks X for the window size twice per frame.)
+        """
+        io = self.imgui.get_io()
+        (w, h), (fw, fh) = self.window.size, self.window.framebuffer_size
+        io.display_size = self.imgui.ImVec2(w, h)
+        io.display_framebuffer_scale = self.imgui.ImVec2(fw / w, fh / h)
+        now = self.window.glfw.get_time()
+        last = getattr(self, "_last_time", None)
+        io.delta_time = max(now - last, 1e-3) if last is not None else 1 / 60
+        self._last_time = now
 
     def _tip(self, action: str) -> str:
         from .window import SHORTCUTS

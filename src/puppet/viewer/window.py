@@ -151,6 +151,8 @@ class ViewerWindow:
                 "for images without a window use: puppet render RIG --handle X,Y,Z --out frame.png"
             )
         self.window = self._create_window(size, visible, title)
+        self.on_resize(None, *glfw.get_window_size(self.window))
+        self.on_framebuffer_resize(None, *glfw.get_framebuffer_size(self.window))
         glfw.make_context_current(self.window)
         glfw.swap_interval(1 if visible else 0)
         moderngl.init_context(_GlfwLoader(glfw))
@@ -227,18 +229,26 @@ class ViewerWindow:
         glfw.set_key_callback(w, self.on_key)
         glfw.set_char_callback(w, self.on_char)
         glfw.set_window_close_callback(w, self.on_close)
+        glfw.set_window_size_callback(w, self.on_resize)
+        glfw.set_framebuffer_size_callback(w, self.on_framebuffer_resize)
 
     # -- geometry -----------------------------------------------------------------------
     @property
     def size(self) -> tuple[int, int]:
         """Window size in screen coordinates (the cursor's units)."""
-        w, h = self.glfw.get_window_size(self.window)
-        return max(w, 1), max(h, 1)
+        return self._size
 
     @property
     def framebuffer_size(self) -> tuple[int, int]:
-        w, h = self.glfw.get_framebuffer_size(self.window)
-        return max(w, 1), max(h, 1)
+        return self._fb_size
+
+    def on_resize(self, window, w, h) -> None:
+        # Sizes are cached from these callbacks: asking X each time is a round trip
+        # (milliseconds under load), and a frame needs them several times.
+        self._size = (max(int(w), 1), max(int(h), 1))
+
+    def on_framebuffer_resize(self, window, w, h) -> None:
+        self._fb_size = (max(int(w), 1), max(int(h), 1))
 
     @property
     def view_rect(self) -> tuple[int, int, int, int]:
