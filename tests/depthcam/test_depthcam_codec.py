@@ -17,7 +17,11 @@ from puppet.errors import PuppetError
 @settings(max_examples=40, deadline=None)
 @given(arrays(np.uint16, st.tuples(st.integers(1, 40), st.integers(1, 40))), st.integers(0, 9))
 def test_round_trip_is_exact(depth, level):
-    assert np.array_equal(decode_png16(encode_png16(depth, level)), depth)
+    data = encode_png16(depth, level)
+    # a copy of the bytes really is decoded (the just-encoded object is memoized)
+    assert np.array_equal(decode_png16(bytes(bytearray(data))), depth)
+    again = decode_png16(data)
+    assert np.array_equal(again, depth) and not again.flags.writeable
 
 
 def test_frames_are_standard_pngs(frames):
