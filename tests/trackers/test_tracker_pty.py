@@ -90,7 +90,7 @@ def test_liberty_timestamps_become_device_time(collect_samples, exact, simulator
     assert wait_for(lambda: sim.commands[-1:] == [b"c\r"]), sim.commands[-3:]
 
 
-@pytest.mark.parametrize("protocol", ["fastrak", "liberty", "line"])
+@pytest.mark.parametrize("protocol", ["fastrak", "liberty", "flock", "line"])
 def test_pulled_cable_recovers_without_losing_received_samples(collect_samples, exact, simulator, port_path, protocol):
     sim = simulator(protocol, limit=200, faults=Faults(rate=0.0, split=0.3))
     sim.pull_after(80, down=0.4, cut=True)
