@@ -79,7 +79,7 @@ def contact(sk):
 
 def mid_stance(sk):
     pose = sk.rest_pose()
-    pose.root[:] = [0.015, 0.925, 0.0]  # a little over the supporting foot
+    pose.root[:] = [0.015, 0.935, 0.0]  # high, a little over the supporting foot
     pose.rotations[sk.index("pelvis")] = rot_x(0.03)
     pose = _leg(sk, pose, "l", [HIP_X, ANKLE_GROUND, 0.0], 0.0, 0.08, 0.0)
     pose = _leg(sk, pose, "r", [-HIP_X, ANKLE_GROUND + 0.13, -0.06], 0.25, 1.0, 0.35)
