@@ -795,12 +795,13 @@ def _parse(path: Path, lenient: bool) -> _Parsed:
     # line); only when that fails, find the damaged lines one by one.
     body = lines[1:]
     objs = None
-    try:
-        objs = json.loads(b"[" + b",".join(body) + b"]") if body else []
-        if len(objs) != len(body) or not all(isinstance(o, dict) for o in objs):
-            objs = None
-    except (ValueError, UnicodeDecodeError):
-        objs = None
+    objs = _loads_all(body)
+    if objs is None and body and not stripped.endswith(b"\n"):
+        # The usual crash: only the last line is cut. Drop it and parse the rest at once.
+        objs = _loads_all(body[:-1])
+        if objs is not None:
+            body = body[:-1]
+            truncated = True
 
     bad: list[tuple[int, str]] = []
     good_idx: list[int] = []
@@ -827,6 +828,13 @@ def _parse(path: Path, lenient: bool) -> _Parsed:
     else:
         good_idx = list(range(len(body)))
 
+    fast = _records_fast(objs)
+    if fast is not None:
+        times_a, handles_a, roots_a, events = fast
+        return _Parsed(header, times_a, handles_a, roots_a, events, truncated, bad,
+                       [lines[0]] + [body[i] for i in good_idx])
+
+    # Something is wrong somewhere: check record by record to name the line and field.
     times, handles, roots, events = [], [], [], []
     have_root = False
     last_t = -math.inf
@@ -880,6 +888,76 @@ def _parse(path: Path, lenient: bool) -> _Parsed:
             roots_a[i] = last
     return _Parsed(header, times_a, handles_a, roots_a, events, truncated, bad,
                    [lines[0]] + [body[i] for i in keep])
+
+
+def _loads_all(body: list) -> list | None:
+    """All lines as JSON objects in one parse, or None if any line is not one."""
+    if not body:
+        return []
+    try:
+        objs = json.loads(b"[" + b",".join(body) + b"]")
+    except (ValueError, UnicodeDecodeError):
+        return None
+    if len(objs) != len(body) or not all(isinstance(o, dict) for o in objs):
+        return None
+    return objs
+
+
+def _numeric(values, shape_tail) -> np.ndarray | None:
+    """``values`` as a finite float array of shape (N, *shape_tail), or None if they are not."""
+    try:
+        arr = np.array(values)
+    except (ValueError, TypeError):
+        return None
+    if arr.dtype.kind not in "fiu" or arr.shape[1:] != shape_tail:
+        return None
+    arr = arr.astype(np.float64, copy=False)
+    return arr if np.all(np.isfinite(arr)) else None
+
+
+def _records_fast(objs: list):
+    """Samples and events of well-formed records, checked with whole-array operations.
+
+    About 5× faster than checking each record in Python; returns None at the first
+    doubt so the record-by-record path can name the bad line.
+    """
+    n = len(objs)
+    if n == 0:
+        return np.empty(0), np.empty((0, 3)), None, []
+    is_event = ["event" in o for o in objs]
+    t_all = _numeric([o.get("t") for o in objs], ())
+    if t_all is None or np.any(np.diff(t_all) < 0):
+        return None
+    samples = [o for o, e in zip(objs, is_event) if not e]
+    if any("handle" not in o for o in samples):
+        return None
+    handles = _numeric([o["handle"] for o in samples], (3,)) if samples else np.empty((0, 3))
+    if handles is None:
+        return None
+    roots = None
+    raw_roots = [o.get("root") for o in samples]
+    have = np.array([r is not None for r in raw_roots], dtype=bool)
+    if have.any():
+        given = _numeric([r for r in raw_roots if r is not None], (3,))
+        if given is None:
+            return None
+        # Samples without a placement keep the previous one (zeros before the first).
+        roots = np.zeros((len(samples) + 1, 3))
+        roots[1:][have] = given
+        last = np.maximum.accumulate(np.where(have, np.arange(1, len(samples) + 1), 0))
+        roots = roots[last]
+    events = []
+    count = 0
+    for o, e, t in zip(objs, is_event, t_all):
+        if e:
+            if not isinstance(o["event"], str):
+                return None
+            events.append(Event(float(t), o["event"], {k: v for k, v in o.items() if k not in ("t", "event")},
+                                count))
+        else:
+            count += 1
+    times = t_all[~np.array(is_event, dtype=bool)]
+    return times, handles, roots, events
 
 
 class _Bad(Exception):

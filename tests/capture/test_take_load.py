@@ -159,15 +159,21 @@ def test_save_and_load_roundtrip_in_memory_take(tmp_path, rig):
     assert back.rate == pytest.approx(29.0, rel=1e-3)
 
 
-def test_load_speed_path_equals_line_by_line_path(tmp_path, rig):
-    """The all-at-once parse and the line-by-line fallback (used after damage) agree."""
+def test_fast_and_record_by_record_paths_agree(tmp_path, rig):
+    """Loading checks whole arrays; repair checks record by record: same result."""
     path = _small_take_file(tmp_path, rig, n=40)
     good = Take.load(path)
-    with open(path, "ab") as f:
-        f.write(b'{"t": 9, "hand')  # forces the line-by-line path
-    slow = Take.load(path)
-    assert slow.truncated
-    np.testing.assert_array_equal(slow.times, good.times)
-    np.testing.assert_array_equal(slow.handles, good.handles)
-    np.testing.assert_array_equal(slow.roots, good.roots)
-    assert [(e.kind, e.sample_index) for e in slow.events] == [(e.kind, e.sample_index) for e in good.events]
+    lines = path.read_bytes().split(b"\n")
+    assert lines[8].startswith(b'{"t":0.100000,"handle"')  # sample 6 (file line 9)
+    lines[8] = lines[8].replace(b'"handle":[', b'"handle":["x",')
+    path.write_bytes(b"\n".join(lines))
+    report = repair(path)
+    assert [n for n, _ in report.dropped_lines] == [9]
+    back = Take.load(path)
+    keep = np.arange(len(good)) != 6
+    np.testing.assert_array_equal(back.times, good.times[keep])
+    np.testing.assert_array_equal(back.handles, good.handles[keep])
+    # Sample 6 had no placement of its own, so the placements are unchanged.
+    np.testing.assert_array_equal(back.roots, good.roots[keep])
+    assert [(e.kind, e.t) for e in back.events] == [(e.kind, e.t) for e in good.events]
+    assert back.events[0].sample_index == good.events[0].sample_index == 6
