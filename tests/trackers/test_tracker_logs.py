@@ -190,3 +190,22 @@ def test_calibrate_refuses_devices_without_positions():
         pytest.skip("no SpaceMouse log shipped yet")
     with pytest.raises(PuppetError, match="calibrate needs a position device"):
         run_calibrate("--device", f"replay:{logs[0]}?speed=0")
+
+
+def test_calibrate_ignores_a_sensor_lying_still_at_the_start(tmp_path, capsys):
+    """Still where it lay when the command started is not spot 1: it must move there."""
+    from puppet.devices.base import Chunk
+    from puppet.devices.trackers import fastrak
+
+    rest, spot = np.array([0.1, 0.2, 0.0]), np.array([0.5, 0.0, -0.3])
+    path = [rest] * 180 + [rest + (spot - rest) * k / 60 for k in range(60)] + [spot] * 180
+    log = tmp_path / "still-start.jsonl"
+    head = devlog.header_for(trackers.open_spec("fastrak:/dev/ttyUSB0", {"station": "1"}))
+    with devlog.LogWriter(log, head, t0=0.0) as writer:
+        for i, p in enumerate(path):
+            writer.write(Chunk(i / 120, fastrak.encode_binary(1, p / 0.01, (1, 0, 0, 0))))
+    spots = tmp_path / "one.txt"
+    spots.write_text("mark 0 1 0\n")
+    assert run_calibrate("--device", f"replay:{log}?speed=0", "--spots", str(spots), "--json") == 0
+    result = json.loads(capsys.readouterr().out)
+    np.testing.assert_allclose(result["device_points"][0], spot, atol=1e-5)

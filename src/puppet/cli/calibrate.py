@@ -2,8 +2,9 @@
 
 The technician holds the sensor still at each marked spot in turn; a spot is
 captured when the sensor has stayed within ``--tolerance`` for ``--hold`` seconds
-(no key press needed: both hands may be busy), then the sensor has to move away
-before the next spot is armed. The averaged device positions and the spots' scene
+(no key press needed: both hands may be busy). A spot is armed only once the sensor
+has moved ``--move`` away from the previous capture (for the first spot: from where
+it was when the command started), so a sensor lying still is never taken for a spot. The averaged device positions and the spots' scene
 positions give the similarity transform (scale, rotation, offset) of
 :meth:`puppet.devices.mapping.Calibration.fit`; ``--save`` stores it in the config
 (``[tracker.calibration]`` in ``$XDG_CONFIG_HOME/puppet/calibration.toml``).
@@ -187,7 +188,7 @@ def cmd_calibrate(args) -> int:
         _say(f"calibrating {device.info.spec}: hold the sensor still at each marked spot for {args.hold:g} s")
         for i, (label, scene) in enumerate(spots, 1):
             _say(f"spot {i}/{len(spots)}: {label} at scene ({scene[0]:.3f}, {scene[1]:.3f}, {scene[2]:.3f}) m"
-                 + (" - move the sensor there" if i > 1 else ""))
+                 " - bring the sensor there and hold it still")
             start = None
             while True:
                 try:
@@ -203,7 +204,12 @@ def cmd_calibrate(args) -> int:
                     station = sample.station
                 if station is not None and sample.station not in (None, station):
                     continue
-                start = sample.t if start is None else start
+                if start is None:
+                    start = sample.t
+                    if i == 1:
+                        # A sensor lying still where it was when the command started is
+                        # not at spot 1 yet: it must move there first.
+                        capture.last = np.asarray(sample.position, dtype=float)
                 if sample.t - start > args.timeout:
                     raise PuppetError(
                         f"spot {i} ({label}): the sensor was not held still within {args.timeout:g} s "
