@@ -7,12 +7,11 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
+# Appended, not inserted: tests/ comes first, so ``import conftest`` stays the top-level one.
+if str(Path(__file__).parent) not in sys.path:
+    sys.path.append(str(Path(__file__).parent))
 
 from fakehid import FakeBus  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[2]
-LOGS = REPO / "devices" / "spacemouse"
 
 
 @pytest.fixture
@@ -36,12 +35,3 @@ def config_home(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CONFIG_HOME", str(home))
     monkeypatch.chdir(work)
     return home / "puppet"
-
-
-def run_cli(argv, capsys):
-    """Run ``puppet ARGV`` in-process through the real entry point; (exit code, stdout, stderr)."""
-    from puppet import cli
-
-    code = cli.main(list(argv))
-    out = capsys.readouterr()
-    return code, out.out, out.err

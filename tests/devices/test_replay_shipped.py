@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import LOGS, run_cli
+from devhelpers import LOGS, run_cli
 
 import puppet.devices as devices
 from puppet.devices.config import load_config

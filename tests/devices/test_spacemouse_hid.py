@@ -138,7 +138,7 @@ def test_unknown_option_is_an_error(hidbus):
 
 
 def test_log_a_live_device_and_replay_it_identically(hidbus, tmp_path, capsys):
-    from conftest import run_cli
+    from devhelpers import run_cli
 
     hidbus.entries.append(entry(WL, 0x256F, 0xC62E))
     combined = [
@@ -168,7 +168,7 @@ def test_log_a_live_device_and_replay_it_identically(hidbus, tmp_path, capsys):
 
 
 def test_devices_lists_connected_and_says_when_none(hidbus, capsys):
-    from conftest import run_cli
+    from devhelpers import run_cli
 
     code, text, _ = run_cli(["devices"], capsys)
     assert code == 0 and "no devices connected" in text
@@ -219,7 +219,7 @@ def test_header_for_a_live_device(hidbus):
 
 
 def test_recorded_reports_with_their_timing_match_the_replay(hidbus):
-    from conftest import LOGS
+    from devhelpers import LOGS
 
     chunks = LogReader(LOGS / "spacenavigator-wave.jsonl").chunks()[:80]  # ~0.65 s of a real interleave
     hidbus.entries.append(entry(NAV, 0x046D, 0xC626))
@@ -250,7 +250,7 @@ def test_recorded_reports_with_their_timing_match_the_replay(hidbus):
 def test_dump_goes_on_through_an_unplug(hidbus, capsys):
     import json
 
-    from conftest import run_cli
+    from devhelpers import run_cli
 
     hidbus.entries.append(entry(NAV, 0x046D, 0xC626))
     push = bytes.fromhex("01 5e 01 00 00 00 00")  # full deflection right

@@ -8,7 +8,7 @@ import shutil
 import subprocess
 
 import pytest
-from conftest import REPO
+from devhelpers import REPO
 
 from puppet.devices.spacemouse import MODELS
 
