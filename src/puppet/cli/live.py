@@ -270,14 +270,25 @@ def run_window(rig, session=None, take=None, speed: float = 1.0, loop: bool = Tr
     playback.speed = speed
     playback.loop = loop
     editor.playback = playback
+    window = ViewerWindow(editor, title=title)
     if session is not None:
         editor.handle_source = SessionSource(session, camera=lambda: window.camera)
-    window = ViewerWindow(editor, title=title)
     if take is not None:
         playback.play()
+    # SIGTERM / Ctrl+C in the terminal close the window cleanly (the take is saved).
+    stop = _Stop()
+    poll = editor.update
+
+    def update(dt):
+        if stop.flag:
+            window.should_quit = True
+        poll(dt)
+
+    editor.update = update
     try:
         return window.run()
     finally:
+        stop.restore()
         window.close()
         window.glfw.terminate()
 
