@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -134,18 +133,52 @@ def test_dump_uses_given_config(tmp_path, capsys):
     assert {tuple(json.loads(line)["handle"]) for line in out.splitlines()} == {(0.0, 1.0, 0.35)}
 
 
-def test_replay_keeps_original_timing():
-    with devices.open(f"replay:{WAVE}?speed=4") as dev:
-        wall0 = time.monotonic()
-        first = last = None
-        for s in dev:
-            first = s.t if first is None else first
-            last = s.t
-            if last - first > 0.8:
-                break
-        elapsed = time.monotonic() - wall0
-    # 0.8 s of log at 4x takes at least 0.2 s of wall time (no upper bound: shared machine)
-    assert elapsed >= 0.19
+class VirtualClock:
+    """Stands in for the replay module's clock: sleeping advances time exactly."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += max(seconds, 0.0)
+
+
+@pytest.mark.parametrize("speed", [1.0, 4.0, 0.5])
+def test_replay_delivers_each_record_at_its_original_time(monkeypatch, speed):
+    import types
+
+    from puppet.devices import replay
+
+    clock = VirtualClock()
+    monkeypatch.setattr(replay, "time", types.SimpleNamespace(monotonic=clock.monotonic, sleep=clock.sleep))
+    transport = replay.ReplayTransport(WAVE, speed=speed)
+    transport.open()
+    delivered = []
+    while len(delivered) < 300:
+        chunk = transport.read(0.1)
+        if chunk is not None:
+            delivered.append((clock.now, chunk.t))
+    start = delivered[0][0] - delivered[0][1] / speed
+    wall = np.array([w for w, _ in delivered]) - start
+    log_t = np.array([t for _, t in delivered])
+    np.testing.assert_allclose(wall, log_t / speed, atol=1e-9)
+    assert log_t[-1] > 2.0  # covers pauses of silence as well as report streams
+
+
+def test_replay_at_speed_zero_never_waits(monkeypatch):
+    import types
+
+    from puppet.devices import replay
+
+    clock = VirtualClock()
+    monkeypatch.setattr(replay, "time", types.SimpleNamespace(monotonic=clock.monotonic, sleep=clock.sleep))
+    with devices.open(f"replay:{WAVE}?speed=0") as dev:
+        n = sum(1 for _ in dev)
+    assert n == len(LogReader(WAVE).chunks())
+    assert clock.now == 1000.0
 
 
 def test_replay_loop_keeps_time_increasing():

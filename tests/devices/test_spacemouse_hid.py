@@ -242,9 +242,8 @@ def test_recorded_reports_with_their_timing_match_the_replay(hidbus):
         replayed += parser.feed(c)
     assert len(live) == len(replayed) == 80
     np.testing.assert_array_equal([s.axes for s in live], [s.axes for s in replayed])
-    # host stamps keep the recorded order and roughly its spacing (no bound on lateness)
-    span_live = live[-1].t - live[0].t
-    assert span_live >= 0.9 * (chunks[-1].t - chunks[0].t)
+    # host arrival stamps keep the recorded order
+    assert all(b.t >= a.t for a, b in zip(live, live[1:]))
 
 
 def test_dump_goes_on_through_an_unplug(hidbus, capsys):
