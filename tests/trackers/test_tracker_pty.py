@@ -25,13 +25,13 @@ def wait_for(condition, timeout=1.0):
 
 CASES = [
     # protocol, spec options, simulator stations, fault kinds, records
-    ("fastrak", {}, (1, 2, 3, 4), ("noise", "cut"), 240),
-    ("fastrak", {"format": "ascii", "units": "in"}, (1, 2), ("noise", "cut"), 240),
-    ("liberty", {"units": "cm"}, (1, 2), ("noise", "cut"), 480),
-    ("patriot", {"units": "in"}, (1, 2), ("noise", "cut"), 120),
-    ("flock", {}, (1,), ("noise", "cut"), 150),
-    ("flock", {"group": "1"}, (1, 2), ("noise", "cut"), 200),
-    ("line", {}, (1,), ("noise", "cut", "checksum"), 480),
+    ("fastrak", {}, (1, 2, 3, 4), ("noise", "cut", "drop"), 240),
+    ("fastrak", {"format": "ascii", "units": "in"}, (1, 2), ("noise", "cut", "drop"), 240),
+    ("liberty", {"units": "cm"}, (1, 2), ("noise", "cut", "drop"), 480),
+    ("patriot", {"units": "in"}, (1, 2), ("noise", "cut", "drop"), 120),
+    ("flock", {}, (1,), ("noise", "cut", "drop"), 150),
+    ("flock", {"group": "1"}, (1, 2), ("noise", "cut", "drop"), 200),
+    ("line", {}, (1,), ("noise", "cut", "drop", "checksum"), 480),
 ]
 
 

@@ -336,7 +336,12 @@ def make_model(protocol: str, stations=(1,), **kw) -> _Model:
 
 @dataclass
 class Faults:
-    """Fault mix: probability per record of a fault (never two in a row)."""
+    """Fault mix: probability per record of a fault (never two in a row).
+
+    Kinds: ``noise`` (random bytes before the record), ``cut`` (only the start of
+    the record), ``drop`` (one byte of the record lost), ``checksum`` (line protocol:
+    a wrong checksum).
+    """
 
     rate: float = 0.0
     kinds: tuple[str, ...] = ("noise", "cut")
@@ -563,6 +568,12 @@ class Simulator(threading.Thread):
                 self.fault_count += 1
                 self.lost_records += 1
                 self._write(rec[: self.rng.randrange(1, len(rec) - 1)])
+            elif fault == "drop":
+                # A byte lost on the line, somewhere inside the record.
+                self.fault_count += 1
+                self.lost_records += 1
+                k = self.rng.randrange(len(rec))
+                self._write(rec[:k] + rec[k + 1 :])
             elif fault == "checksum" and isinstance(self.model, LineModel):
                 self.fault_count += 1
                 self.lost_records += 1
