@@ -79,6 +79,86 @@ def test_kill_9_while_recording_keeps_all_but_the_last_100_ms(tmp_path, seed):
     assert take.poses().rotations.shape == (n, 5, 3, 3)
 
 
+REPLAY_CHILD = textwrap.dedent(
+    """
+    import json, sys, time
+    sys.path.insert(0, sys.argv[2])
+    import conftest
+    import puppet.devices as devices
+    from puppet.devices.mapping import mapping_for
+    from puppet.take import TakeWriter
+
+    device = devices.open(sys.argv[3]).open()
+    mapping = mapping_for(device, {})
+    w = TakeWriter(sys.argv[1], conftest.arm_rig(), device.info)
+    first = None
+    while True:
+        try:
+            sample = device.read(0.5)
+        except EOFError:
+            break
+        handle = mapping.update(sample) if sample is not None else None
+        if handle is None:
+            continue
+        if first is None:
+            first = sample.t
+            print(json.dumps({"t0": time.monotonic()}), flush=True)
+        w.add_sample(sample.t - first, handle)
+    """
+)
+
+
+def _replay_handles(spec):
+    """The handle trajectory a replay gives through the default SpaceMouse mapping."""
+    import puppet.devices as devices
+    from puppet.devices.mapping import mapping_for
+
+    device = devices.open(spec).open()
+    mapping = mapping_for(device, {})
+    times, handles = [], []
+    try:
+        while True:
+            try:
+                sample = device.read(0.5)
+            except EOFError:
+                break
+            handle = mapping.update(sample) if sample is not None else None
+            if handle is not None:
+                times.append(sample.t)
+                handles.append(handle)
+    finally:
+        device.close()
+    return np.array(times) - times[0], np.array(handles)
+
+
+def test_kill_9_while_recording_a_replayed_spacemouse_log(tmp_path):
+    log = HERE.parents[1] / "devices" / "spacemouse" / "spacenavigator-wave.jsonl"
+    if not log.exists():
+        pytest.skip("the shipped SpaceMouse log is not there")
+    path = tmp_path / "replayed.take.jsonl"
+    proc = subprocess.Popen([sys.executable, "-c", REPLAY_CHILD, str(path), str(HERE), f"replay:{log}?speed=1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line, proc.stderr.read()
+        t0 = json.loads(line)["t0"]
+        time.sleep(random.Random(7).uniform(0.5, 1.5))
+        t_kill = time.monotonic() - t0
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(10)
+    take = Take.load(path)
+    # What survived is exactly the start of the performance the log holds.
+    times, handles = _replay_handles(f"replay:{log}?speed=0")
+    n = len(take)
+    assert 20 < n < len(times)
+    np.testing.assert_allclose(take.times, times[:n], atol=2e-6)
+    np.testing.assert_allclose(take.handles, handles[:n], atol=2e-6)
+    assert take.device["spec"].startswith("replay:")
+    # Log time runs at wall-clock speed here: the take reaches to within 100 ms of the kill.
+    assert take.times[-1] >= t_kill - 0.1 - SCHEDULING_SLACK, (take.times[-1], t_kill)
+
+
 def test_samples_reach_the_os_within_the_flush_interval_without_close(tmp_path, rig):
     path = tmp_path / "live.take.jsonl"
     w = TakeWriter(path, rig, flush_interval=0.05)
