@@ -81,9 +81,9 @@ class SerialTransport(Transport):
     probe_parser : callable
         Makes a fresh parser used to recognize the first valid record.
     timeout : float
-        Seconds to wait for that record on the first open. Reopening after a loss
-        waits at most :data:`REOPEN_TIMEOUT` per attempt, so a session's read loop is
-        not held up while the tracker is still away.
+        Seconds to wait for that record. Reopening after a loss waits at most
+        :data:`REOPEN_TIMEOUT` per attempt for trackers that answer a probe command,
+        so a session's read loop is not held up while the tracker is still away.
     stall : float
         Seconds without any byte after which a streaming port counts as lost
         (``read`` raises ``OSError``): an RS-232 cable pulled behind a USB adapter,
@@ -144,7 +144,7 @@ class SerialTransport(Transport):
         self._poll.register(ser.fileno(), select.POLLIN | select.POLLERR | select.POLLHUP)
         self._held = []
         try:
-            self._run_handshake(self.timeout if not self._opened_once else min(self.timeout, REOPEN_TIMEOUT))
+            self._run_handshake(self._probe_timeout())
             self._opened_once = True
             self._last_rx = time.monotonic()
         except OSError as err:
@@ -153,6 +153,14 @@ class SerialTransport(Transport):
         except BaseException:
             self._drop()
             raise
+
+    def _probe_timeout(self) -> float:
+        # A tracker that is asked for a record answers within milliseconds, so a
+        # reopen need not wait long; a board that only streams may be booting (it
+        # may even reset when the port opens), so it gets the full timeout.
+        if self._opened_once and self.handshake.probe is not None:
+            return min(self.timeout, REOPEN_TIMEOUT)
+        return self.timeout
 
     def close(self) -> None:
         ser = self._ser
