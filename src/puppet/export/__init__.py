@@ -14,6 +14,7 @@ half-written file in place of a good one.
 from __future__ import annotations
 
 import contextlib
+import numbers
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -84,7 +85,7 @@ def export(take, out_path, fps: float = 30, rig=None, progress: Callable[[int, i
         take.require_samples(1, "plot")
     else:
         take.require_samples(2, f"export {out_path.name}")
-    if not (isinstance(fps, (int, float)) and fps > 0 and fps <= 1000):
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not 0 < fps <= 1000:
         raise PuppetError(f"--fps must be between 0 and 1000 frames per second, got {fps}")
     parent = out_path.absolute().parent
     if not parent.is_dir():
