@@ -19,6 +19,13 @@ so unreachable targets end at the closest reachable point with no flailing. Ever
 step is the minimum-norm change for its linearization, so the result stays as close
 to the keyed pose as the target allows.
 
+Robustness: a non-finite target returns the keyed pose unchanged; a target beyond
+reach is first pulled in radially to just outside reach (so every target on a ray
+gives one stretched pose, and 1e300 cannot overflow); a chain that is exactly
+straight with the target back along it (zero gradient) gets one fixed fold about
+each joint's parent x axis. Optional joint limits cap how far each chain joint may
+turn away from its keyed rotation; optional weights make joints stiffer.
+
 Conventions
 -----------
 Metres; rotations are 3×3 matrices (column vectors); a joint's local rotation is
@@ -29,8 +36,8 @@ Joints outside the chain are returned bit-identical.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 import weakref
+from collections.abc import Mapping
 from typing import NamedTuple
 
 import numba

@@ -47,6 +47,7 @@ __all__ = [
     "simulate_walk",
     "to_world",
     "walk_take",
+    "walking_rigs",
 ]
 
 #: The reflection that swaps the character's left (+X) and right (−X).
@@ -141,6 +142,27 @@ def mirror_rig(rig):
         out.set_ik(sk.joints[partners[sk.index(rig.ik.effector)]],
                    [sk.joints[partners[sk.index(j)]] for j in rig.ik.chain])
     return out
+
+
+def walking_rigs(rig, feet=("l_ankle", "r_ankle")):
+    """The two key sets of a walk: a copy of ``rig`` planting ``feet[0]``, and its mirror.
+
+    The copy's IK effector is ``feet[0]`` (keeping the rig's chain if it already names
+    that foot, else the default hip → knee); the mirror plants ``feet[1]``.
+
+    Raises
+    ------
+    PuppetError
+        If the skeleton is not mirror-symmetric, or the mirror of ``feet[0]`` is not
+        ``feet[1]``.
+    """
+    base = rig.copy()
+    chain = list(rig.ik.chain) if rig.ik is not None and rig.ik.effector == feet[0] else None
+    base.set_ik(feet[0], chain)
+    mirrored = mirror_rig(base)
+    if mirrored.ik.effector != feet[1]:
+        raise PuppetError(f"walking: the mirror of foot {feet[0]!r} is {mirrored.ik.effector!r}, not {feet[1]!r}")
+    return base, mirrored
 
 
 # --------------------------------------------------------------------------- frames
@@ -243,6 +265,9 @@ class Walker:
         Per completed step: how far the new stance foot was from the ground point it
         was planted on (metres), and the largest change of a rotation-matrix entry
         between the outgoing and incoming key sets at the hand-over.
+    source : puppet.Rig
+        The rig given; editing its keys takes effect on the next frame (both key sets
+        are rebuilt when its ``revision`` changes).
     rigs : (Rig, Rig)
         The rig for each stance foot (the second is the mirror of the first).
     stride : float
@@ -256,8 +281,6 @@ class Walker:
     def __init__(self, rig, feet=("l_ankle", "r_ankle"), *, root=(0.0, 0.0, 0.0), stance: int = 0,
                  max_turn: float = 0.6, min_stance: float = 0.2):
         sk = rig.skeleton
-        if len(rig) < 2:
-            raise PuppetError(f"walking rig {getattr(rig, 'name', '') or ''!r}: needs at least 2 keys, has {len(rig)}")
         for f in feet:
             if f not in sk.joints:
                 raise PuppetError(f"walking: foot {f!r} is not a joint of {sk.name or 'the skeleton'}")
@@ -266,14 +289,21 @@ class Walker:
         self.skeleton: Skeleton = sk
         self.feet = tuple(feet)
         self._foot_index = tuple(sk.index(f) for f in feet)
-        base = rig.copy()
-        chain = list(rig.ik.chain) if rig.ik is not None and rig.ik.effector == feet[0] else None
-        base.set_ik(feet[0], chain)
-        self.rigs = (base, mirror_rig(base))
-        if self.rigs[1].ik.effector != feet[1]:
-            raise PuppetError(f"walking: the mirror of foot {feet[0]!r} is {self.rigs[1].ik.effector!r},"
-                              f" not {feet[1]!r}")
-        pos = np.array([k.position for k in base.keys])
+        self._chains = {j: sk.chain(j) for j in range(len(sk))}
+        self.max_turn = float(max_turn)
+        self.min_stance = float(min_stance)
+        self.source = rig
+        self._build()
+        self.reset(root, stance)
+
+    def _build(self) -> None:
+        """(Re)derive both key sets and the gait geometry from the source rig."""
+        rig, sk, feet = self.source, self.skeleton, self.feet
+        self.rigs = walking_rigs(rig, feet)
+        self._revision = rig.revision
+        pos = np.array([k.position for k in rig.keys]).reshape(-1, 3)
+        if len(pos) < 2:
+            raise PuppetError(f"walking rig {getattr(rig, 'name', '') or ''!r}: needs at least 2 keys, has {len(pos)}")
         self.ground = float(pos[:, 1].min())
         planted = pos[pos[:, 1] <= self.ground + 0.01]
         centre = planted.mean(axis=0)
@@ -284,15 +314,16 @@ class Walker:
         if self.stride < 0.02:
             raise PuppetError("walking rig: its ground keys (the lowest ones) are less than 2 cm apart;"
                               " set keys with the foot ahead of and behind the body")
-        self.max_turn = float(max_turn)
-        self.min_stance = float(min_stance)
-        self._chains = {j: sk.chain(j) for j in range(len(sk))}
         self._tops = []
         for r, f in zip(self.rigs, self._foot_index):
             top = sk.index(r.ik.chain[0])
             path = self._chains[f][self._chains[f].index(top) + 1:]
             self._tops.append((top, float(sum(np.linalg.norm(sk.offsets[j]) for j in path))))
-        self.reset(root, stance)
+
+    def _sync(self) -> None:
+        # Keys edited on the source rig during a session take effect on the next frame.
+        if self.source.revision != self._revision:
+            self._build()
 
     def reset(self, root=(0.0, 0.0, 0.0), stance: int = 0, start: str = "ahead") -> None:
         """Stand at ``root`` with foot ``stance`` planted.
@@ -350,6 +381,7 @@ class Walker:
 
     def local_pose(self) -> Pose:
         """The pose in the character's ground frame: the stance rig at the local handle."""
+        self._sync()
         return self.rigs[self.stance].pose_at(self.local_handle)
 
     def pose(self) -> Pose:
@@ -381,6 +413,7 @@ class Walker:
         if not (np.all(np.isfinite(v)) and math.isfinite(dt) and math.isfinite(turn_rate)) or dt < 0:
             raise PuppetError(f"walking: dt, root velocity and turn rate must be finite (dt ≥ 0),"
                               f" got dt={dt}, velocity={v.tolist()}, turn={turn_rate}")
+        self._sync()
         self._age += dt
         start = self.root.copy()
         end = self._advance(start, v, turn_rate, dt)
@@ -695,10 +728,7 @@ def take_poses(take, rig=None) -> Pose:
     """
     rig = take.rig if rig is None else rig
     feet = tuple(take.header.get("meta", {}).get("walk", {}).get("feet", ("l_ankle", "r_ankle")))
-    base = rig.copy()
-    chain = list(rig.ik.chain) if rig.ik is not None and rig.ik.effector == feet[0] else None
-    base.set_ik(feet[0], chain)
-    rigs = (base, mirror_rig(base))
+    rigs = walking_rigs(rig, feet)
     n = len(take.times)
     side = np.zeros(n, dtype=np.int64)
     for e in take.events:

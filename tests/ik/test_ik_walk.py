@@ -216,3 +216,22 @@ def test_bad_walking_input_is_a_clear_error(walk_rig):
     lamp = Rig(characters.load("lamp"))
     with pytest.raises(PuppetError):
         walk.Walker(lamp, feet=("head", "base"))
+
+
+def test_editing_the_rig_while_walking_takes_effect(walk_rig):
+    rig = walk_rig.copy()
+    w = walk.Walker(rig)
+    for _ in range(15):
+        w.step(1 / 60, (0.0, 0.8))
+    before = w.local_pose()
+    # Lift the arms in the mid-stance key: the walker picks it up on the next frame.
+    i = int(np.argmin([abs(k.position[2]) + k.position[1] for k in rig.keys]))
+    pose = rig.keys[i].pose.copy()
+    sk = rig.skeleton
+    pose.rotations[sk.index("l_shoulder")] = walk.rot_y(0.0) @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.0]])
+    rig.set_key(rig.keys[i].position, pose)
+    after = w.local_pose()
+    assert not np.allclose(after.rotations[sk.index("l_shoulder")], before.rotations[sk.index("l_shoulder")])
+    # The mirrored key set follows too.
+    assert np.allclose(w.rigs[1].keys[i].pose.rotations[sk.index("r_shoulder")],
+                       walk.MIRROR @ pose.rotations[sk.index("l_shoulder")] @ walk.MIRROR)
