@@ -223,6 +223,18 @@ class Status:
 # ---------------------------------------------------------------------------------
 # The session
 # ---------------------------------------------------------------------------------
+def _locked(method):
+    """Run ``method`` holding the session's lock (its reader thread may be running)."""
+    import functools
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        with self.lock:
+            return method(self, *args, **kwargs)
+
+    return wrapper
+
+
 class _BackgroundLog:
     """Hands raw chunks to a :class:`~puppet.devices.devlog.LogWriter` on its own thread.
 
@@ -350,6 +362,12 @@ class LiveSession:
         self._rig_revision = rig.revision
         self._rig_keys = [(k.position.copy(), k.pose.copy()) for k in rig.keys]
         self._rig_settings = dict(rig.settings)
+        #: Held while a sample is processed and by every public method that changes state.
+        self.lock = threading.RLock()
+        self._eval_rig = rig  # a private copy while the reader thread runs
+        self._thread: threading.Thread | None = None
+        self._thread_stop = threading.Event()
+        self.thread_error: str | None = None
         device.add_listener(self._on_chunk)
 
     # -- notices -------------------------------------------------------------------
@@ -360,9 +378,10 @@ class LiveSession:
 
     # -- evaluation ------------------------------------------------------------------
     def _evaluate(self, handle):
-        if len(self.rig) == 0:
-            return self.rig.skeleton.rest_pose()
-        return self.rig.pose_at(handle)
+        rig = getattr(self, "_eval_rig", self.rig)
+        if len(rig) == 0:
+            return rig.skeleton.rest_pose()
+        return rig.pose_at(handle)
 
     # -- the raw listener ------------------------------------------------------------
     def _on_chunk(self, chunk) -> None:
@@ -377,33 +396,77 @@ class LiveSession:
         if self.ended:
             return False
         try:
-            sample = self.device.read(timeout)
+            sample = self.device.read(timeout)  # not under the lock: it waits for the device
         except EOFError:
-            self.ended = True
-            if self._lost:
-                self._device_back(None)
-            self.notify(f"{self.device.info.spec}: end of the log")
+            with self.lock:
+                self.ended = True
+                if self._lost:
+                    self._device_back(None)
+                self.notify(f"{self.device.info.spec}: end of the log")
             return False
-        errors = self.device.stats.errors
-        if errors != self._errors_seen:
-            self._errors_seen = errors
-            if not self._lost:
-                self._device_lost()
-        if sample is None:
-            self._idle()  # a reopened device's gap ends with its first sample, not here
-        else:
-            if self._lost:
-                self._device_back(sample)
-            self._process(sample)
-        self._check_disk()
-        if self._actions:
-            actions, self._actions = self._actions, []
-            for action in actions:
-                if action == "record" and not self.button_record:
-                    continue
-                if action in ACTIONS:
-                    self.perform(action)
+        with self.lock:
+            errors = self.device.stats.errors
+            if errors != self._errors_seen:
+                self._errors_seen = errors
+                if not self._lost:
+                    self._device_lost()
+            if sample is None:
+                self._idle()  # a reopened device's gap ends with its first sample, not here
+            else:
+                if self._lost:
+                    self._device_back(sample)
+                self._process(sample)
+            self._check_disk()
+        if self._thread is None:
+            self.perform_pending()
         return True
+
+    def perform_pending(self) -> None:
+        """Perform the actions device buttons asked for (on the caller's thread: they change the rig)."""
+        with self.lock:
+            actions, self._actions = self._actions, []
+        for action in actions:
+            if action == "record" and not self.button_record:
+                continue
+            if action in ACTIONS:
+                self.perform(action)
+
+    # -- the reader thread (window mode) ----------------------------------------------------
+    def start_thread(self) -> None:
+        """Read and process samples on a thread of their own, at the device's rate.
+
+        For a window: drawing a frame then never delays a sample, and arrival →
+        pose is measured as it is headless. The thread evaluates poses with a
+        private copy of the rig (refreshed by :meth:`sync_rig` when the GUI edits
+        the rig); button actions wait for :meth:`perform_pending` on the GUI thread,
+        which owns the rig. Take writing is serialized by :attr:`lock`.
+        """
+        if self._thread is not None:
+            return
+        with self.lock:
+            self._eval_rig = self.rig.copy()
+        self._thread_stop.clear()
+        self._thread = threading.Thread(target=self._thread_loop, name=f"live {self.device.info.spec}", daemon=True)
+        self._thread.start()
+
+    def _thread_loop(self) -> None:
+        try:
+            while not self._thread_stop.is_set():
+                if not self.step(0.02):
+                    return
+        except Exception as err:  # noqa: BLE001 - shown to the performer; the take is kept
+            self.thread_error = f"{self.device.info.spec}: the live loop stopped: {type(err).__name__}: {err}"
+            self.notify(self.thread_error)
+
+    def stop_thread(self) -> None:
+        """Stop the reader thread (if running); the session can go on with :meth:`step`."""
+        thread, self._thread = self._thread, None
+        if thread is None:
+            return
+        self._thread_stop.set()
+        thread.join()
+        with self.lock:
+            self._eval_rig = self.rig
 
     def drain(self, limit: int = 10000) -> int:
         """Process every sample available now without waiting (for a window's frame); returns the count."""
@@ -526,6 +589,7 @@ class LiveSession:
             return max(time.monotonic() - rec.t0, rec.last_t)
         return rec.last_t
 
+    @_locked
     def start_recording(self, path=None, meta: dict | None = None, overwrite: bool = False) -> Path:
         """Start a take at ``path`` (default the session's ``take_path``, never reusing a name).
 
@@ -559,6 +623,7 @@ class LiveSession:
         self.notify(f"recording {path}")
         return path
 
+    @_locked
     def stop_recording(self) -> Path | None:
         """Finish the take: everything written and synced. Returns its path (None if not recording).
 
@@ -628,6 +693,7 @@ class LiveSession:
             return self.marker()
         raise PuppetError(f"unknown action {action!r}; known: {', '.join(ACTIONS)}")
 
+    @_locked
     def set_key(self, pose=None) -> int:
         """Bind ``pose`` (default the pose shown) to the current handle as a key; recorded in the take."""
         self.sync_rig()
@@ -641,6 +707,7 @@ class LiveSession:
         self.notify(f"key {i + 1} set at [{x:.3f}, {y:.3f}, {z:.3f}]")
         return i
 
+    @_locked
     def remove_key(self, i: int) -> None:
         """Remove key ``i`` from the rig; recorded in the take."""
         self.sync_rig()
@@ -650,6 +717,7 @@ class LiveSession:
             rec.writer.add_event(rec.last_t, "key_removed", index=int(i))
         self._rig_seen()
 
+    @_locked
     def move_key(self, i: int, position) -> None:
         """Move key ``i`` to ``position`` (3,) metres; recorded in the take."""
         self.sync_rig()
@@ -660,6 +728,7 @@ class LiveSession:
                                  position=np.asarray(position, float).tolist())
         self._rig_seen()
 
+    @_locked
     def set_setting(self, name: str, value) -> None:
         """Change a rig setting (``kernel``, ``orthonormalize``, ``smoothing``); recorded in the take."""
         if name not in ("kernel", "orthonormalize", "smoothing"):
@@ -671,6 +740,7 @@ class LiveSession:
             rec.writer.add_event(rec.last_t, "settings", **{name: value})
         self._rig_seen()
 
+    @_locked
     def marker(self, label: str = "") -> None:
         """Drop a marker in the take (a moment to find again)."""
         rec = self._recording
@@ -684,8 +754,11 @@ class LiveSession:
         self._rig_revision = rig.revision
         self._rig_keys = [(k.position.copy(), k.pose.copy()) for k in rig.keys]
         self._rig_settings = dict(rig.settings)
+        if self._eval_rig is not rig:
+            self._eval_rig = rig.copy()
         self.pose = self._evaluate(self.handle)
 
+    @_locked
     def sync_rig(self) -> None:
         """Record changes made to the rig behind the session's back (the GUI's Set, Delete, drags).
 
@@ -701,6 +774,8 @@ class LiveSession:
         new_keys = [(k.position.copy(), k.pose.copy()) for k in rig.keys]
         new_settings = dict(rig.settings)
         self._rig_revision, self._rig_keys, self._rig_settings = rig.revision, new_keys, new_settings
+        if self._eval_rig is not rig:
+            self._eval_rig = rig.copy()
         self.pose = self._evaluate(self.handle)
         rec = self._recording
         if rec is None:
@@ -728,10 +803,12 @@ class LiveSession:
                 current.append(b)
 
     # -- display --------------------------------------------------------------------------
+    @_locked
     def frame_shown(self, when: float | None = None) -> None:
         """Called by a window after presenting a frame: stamps the samples it showed."""
         self.latency.shown(when)
 
+    @_locked
     def rate(self) -> float:
         """Samples per second over the last second (host clock)."""
         if not self._arrivals:
@@ -744,6 +821,7 @@ class LiveSession:
             n += 1
         return float(n)
 
+    @_locked
     def status(self) -> Status:
         rec = self._recording
         stats = self.device.stats
@@ -768,7 +846,8 @@ class LiveSession:
         )
 
     def close(self) -> None:
-        """Stop recording (saving the take) and close the device."""
+        """Stop the reader thread and recording (saving the take), and close the device."""
+        self.stop_thread()
         try:
             self.stop_recording()
         finally:
@@ -827,30 +906,41 @@ class TakePlayer:
 class SessionSource:
     """A :class:`puppet.viewer.editor.HandleSource` driven by a :class:`LiveSession`.
 
-    Each ``poll()`` (once per drawn frame) first stamps the samples of the previous
-    frame as shown, records key and setting changes the GUI made to the rig, turns
-    the mapping to the camera (``camera()`` returns the viewer's
-    :class:`~puppet.viewer.camera.Camera`, so "push right" is right on screen), then
-    processes every sample that has arrived and returns the handle (None when it
-    did not move, so mouse drags are not overridden).
+    Each ``poll()`` (once per drawn frame) stamps the samples of the previous frame
+    as shown, records key and setting changes the GUI made to the rig, performs the
+    button actions that came in, turns the mapping to the camera (``camera()``
+    returns the viewer's :class:`~puppet.viewer.camera.Camera`, so "push right" is
+    right on screen) and returns the handle (None when it did not move, so mouse
+    drags are not overridden).
+
+    With ``threaded=True`` the session's reader thread processes samples at the
+    device's rate (:meth:`LiveSession.start_thread`); otherwise ``poll`` processes
+    what has arrived since the last frame.
     """
 
-    def __init__(self, session: LiveSession, camera: Callable[[], object] | None = None):
+    def __init__(self, session: LiveSession, camera: Callable[[], object] | None = None, threaded: bool = False):
         self.session = session
         self.camera = camera
         self._last: np.ndarray | None = None
+        if threaded:
+            session.start_thread()
 
     def poll(self):
         s = self.session
         s.frame_shown()
         if self.camera is not None and hasattr(s.mapping, "camera"):
             right, up, back = self.camera().basis()
-            s.mapping.camera = np.column_stack([right, up, back])
+            with s.lock:
+                s.mapping.camera = np.column_stack([right, up, back])
         s.sync_rig()
-        s.drain()
-        if s.samples == 0 or (self._last is not None and np.array_equal(self._last, s.handle)):
-            return None
-        self._last = s.handle.copy()
+        if s._thread is None:
+            s.drain()
+        else:
+            s.perform_pending()
+        with s.lock:
+            if s.samples == 0 or (self._last is not None and np.array_equal(self._last, s.handle)):
+                return None
+            self._last = s.handle.copy()
         return self._last.copy()
 
     @property

@@ -258,3 +258,27 @@ def test_gui_adapters_record_and_play_takes(tmp_path):
     # The latency log knows which samples a frame showed.
     assert np.isfinite(s.latency.data[: len(seen), 2]).all()
     s.close()
+
+
+def test_reader_thread_processes_samples_while_the_gui_thread_edits(tmp_path):
+    times, handles = expected_handles(REACH_LOG)
+    device = open_device(f"replay:{REACH_LOG}?speed=4")
+    s = LiveSession(device, rigs.load("wave"), config=default_config(), take_path=tmp_path / "th.take.jsonl",
+                    button_record=False)
+    path = s.start_recording()
+    source = SessionSource(s, threaded=True)
+    deadline = time.monotonic() + 30
+    edited = False
+    while not s.ended and time.monotonic() < deadline:
+        source.poll()  # the GUI thread's frame: performs the set-key press of the log when it came
+        if not edited and s.samples > 100:
+            s.rig.set_key([0.3, 1.1, 0.5], s.rig.pose_at([0.3, 1.1, 0.5]))  # the editor's Set
+            edited = True
+        time.sleep(0.01)
+    source.poll()
+    assert s.ended
+    s.close()
+    take = Take.load(path)
+    np.testing.assert_allclose(take.handles, handles, atol=2e-6)
+    assert sorted(e.kind for e in take.events) == ["key_set", "key_set"]
+    assert len(take.final_rig()) == 8 == len(s.rig)

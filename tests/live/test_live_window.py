@@ -27,7 +27,7 @@ def test_window_records_a_take_with_keys_set_in_the_gui(tmp_path, live_display):
     editor.playback = SessionPlayback(session)
     window = ViewerWindow(editor, size=(480, 270), samples=0, visible=False)
     try:
-        editor.handle_source = SessionSource(session, camera=lambda: window.camera)
+        editor.handle_source = SessionSource(session, camera=lambda: window.camera, threaded=True)
         window.do("record")  # R / the Record button
         assert session.recording
         for _ in range(40):

@@ -272,7 +272,7 @@ def run_window(rig, session=None, take=None, speed: float = 1.0, loop: bool = Tr
     editor.playback = playback
     window = ViewerWindow(editor, title=title)
     if session is not None:
-        editor.handle_source = SessionSource(session, camera=lambda: window.camera)
+        editor.handle_source = SessionSource(session, camera=lambda: window.camera, threaded=True)
     if take is not None:
         playback.play()
     # SIGTERM / Ctrl+C in the terminal close the window cleanly (the take is saved).
