@@ -12,7 +12,8 @@
 #   UDEVADM              a udevadm >= 254 to use instead of looking for one
 #   PUPPET_UDEV_CACHE    where the unpacked packages go
 #                        (default: ${XDG_CACHE_HOME:-~/.cache}/puppet/udev-backports)
-#   DEBIAN_MIRROR        default http://deb.debian.org/debian
+#   DEBIAN_MIRROR        the Debian archive to fetch from (default: the one this
+#                        machine's apt sources use for bookworm)
 # Needs: bash, apt-get and dpkg-deb (any Debian or Debian-based system); root is not
 # required when downloading works for the user. Exit status: 0 valid, 1 invalid,
 # 2 could not check.
@@ -22,7 +23,24 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 repo="$(dirname "$here")"
 cache="${PUPPET_UDEV_CACHE:-${XDG_CACHE_HOME:-${HOME:-/tmp}/.cache}/puppet/udev-backports}"
-mirror="${DEBIAN_MIRROR:-http://deb.debian.org/debian}"
+# The Debian archive this machine's apt already uses for bookworm (deb822 .sources
+# files or the classic sources.list), so the script goes where apt is allowed to go.
+system_mirror() {
+    local uri=""
+    if compgen -G "/etc/apt/sources.list.d/*.sources" >/dev/null; then
+        uri="$(awk 'BEGIN{IGNORECASE=1}
+            /^[[:space:]]*$/ {u=""; next}
+            /^URIs:/ {u=$2}
+            /^Suites:/ {for (i = 2; i <= NF; i++) if ($i == "bookworm" && u != "") {print u; exit}}' \
+            /etc/apt/sources.list.d/*.sources 2>/dev/null)"
+    fi
+    if [ -z "$uri" ] && [ -f /etc/apt/sources.list ]; then
+        uri="$(sed -e 's/\[[^]]*\]//' /etc/apt/sources.list \
+            | awk '$1 == "deb" && $3 == "bookworm" {print $2; exit}')"
+    fi
+    printf '%s' "$uri"
+}
+mirror="${DEBIAN_MIRROR:-$(system_mirror)}"
 suite="bookworm-backports"
 min_version=254
 
@@ -86,6 +104,7 @@ unpacked_works() {
 if ! unpacked_works; then
     # 3. Fetch the backports packages with a private apt configuration.
     command -v apt-get >/dev/null || fail "no udevadm >= $min_version and no apt-get to fetch one; set UDEVADM"
+    [ -n "$mirror" ] || fail "no Debian bookworm source in /etc/apt to fetch udev from; set DEBIAN_MIRROR or UDEVADM"
     command -v dpkg-deb >/dev/null || fail "dpkg-deb is needed to unpack the backports packages"
     arch="$(dpkg --print-architecture)"
     work="$(mktemp -d)"
