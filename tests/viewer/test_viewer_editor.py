@@ -337,3 +337,40 @@ def test_camera_parse_and_frame_all():
     cam = Camera().frame_all(pts, aspect=16 / 9)
     px = cam.project(pts, (1600, 900))
     assert np.all((px >= 0) & (px <= [1600, 900]))
+
+
+def test_edit_command_opens_builtins_files_and_new_rigs(tmp_path):
+    from puppet.cli.viewer import open_for_edit
+
+    rig, path = open_for_edit(None, "lamp")
+    assert len(rig) == 0 and path is None and rig.skeleton.name == "lamp"
+    rig, path = open_for_edit("wave", "humanoid")
+    assert len(rig) == 6 and path is None
+    new = tmp_path / "new.json"
+    rig, path = open_for_edit(str(new), "humanoid")
+    assert len(rig) == 0 and path == new and not new.exists()  # created on Save only
+    ed = Editor(rig, path)
+    ed.set_key()
+    ed.save()
+    rig, path = open_for_edit(str(new), "lamp")
+    assert len(rig) == 1 and rig.skeleton.name == "humanoid"
+    with pytest.raises(PuppetError, match="does not exist"):
+        open_for_edit(str(tmp_path / "no" / "x.json"), "humanoid")
+    with pytest.raises(PuppetError, match="nosuch"):
+        open_for_edit("nosuch", "humanoid")
+
+
+def test_ik_effector_pulls_onto_the_handle():
+    ed = Editor(rigs.load("wave"))
+    target = ed.rig.keys[0].position + np.array([0.05, -0.05, 0.05])
+    ed.move_handle(target)
+    ed.set_ik("l_wrist")
+    assert ed.rig.ik.effector == "l_wrist"
+    wrist = ed.skeleton.positions(ed.pose)[ed.skeleton.index("l_wrist")]
+    free = Editor(rigs.load("wave"), handle=target)
+    free_wrist = free.skeleton.positions(free.pose)[free.skeleton.index("l_wrist")]
+    assert np.linalg.norm(wrist - target) < np.linalg.norm(free_wrist - target)
+    with pytest.raises(PuppetError, match="IK"):
+        ed.set_ik("tail")
+    ed.set_ik(None)
+    assert ed.rig.ik is None and "IK off" in ed.status

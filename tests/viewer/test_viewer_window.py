@@ -17,7 +17,7 @@ from puppet.viewer.scene import SHADOW_HEIGHT
 
 pytestmark = pytest.mark.xvfb
 
-SIZE = (1100, 700)
+SIZE = (860, 540)
 
 
 @pytest.fixture

@@ -526,6 +526,18 @@ class Editor:
         self.evaluate()
         self.status = f"{name} = {value}"
 
+    def set_ik(self, effector: str | None) -> None:
+        """Pull joint ``effector`` onto the handle after interpolation (paper §3.1); None: off."""
+        current = self.rig.ik.effector if self.rig.ik is not None else None
+        if effector == current:
+            return
+        try:
+            self.rig.set_ik(effector)
+        except ValueError as err:
+            raise PuppetError(f"IK: {err}") from None
+        self.evaluate()
+        self.status = f"IK on {effector} ({len(self.rig.ik.chain)} joints)" if effector else "IK off"
+
     # -- mouse drags ------------------------------------------------------------------
     def hover(self, x: float, y: float, camera, size) -> picking.Hit | None:
         """Highlight the part under the cursor; returns what is there."""

@@ -159,7 +159,8 @@ class Panel:
         imgui.begin("puppet", None, flags)
         title = ed.path.name if ed.path else (rig.name or rig.skeleton.name or "new rig")
         imgui.text(f"{title}{' *' if ed.dirty else ''}   {len(rig)} keys")
-        imgui.text_colored(DIM_COLOR, f"frame {win.frame_time * 1000:.1f} ms")
+        imgui.same_line()
+        imgui.text_colored(DIM_COLOR, f"  {win.frame_time * 1000:.0f} ms/frame")
         if ed.status:
             imgui.push_text_wrap_pos(PANEL_WIDTH - 10)
             imgui.text_colored(ERROR_COLOR if ed.status_error else DIM_COLOR, ed.status)
@@ -170,6 +171,16 @@ class Panel:
                                + " — move or delete keys")
             imgui.pop_text_wrap_pos()
 
+        imgui.set_next_item_width(PANEL_WIDTH - 20)
+        _, self.file_path = imgui.input_text("##file", self.file_path)
+        if not self.file_path and imgui.is_item_hovered():
+            imgui.set_tooltip("rig file (or built-in rig name) for Open and Save")
+        self._button("Open", "open", self._tip("open"))
+        imgui.same_line()
+        self._button("Save", "save", self._tip("save"))
+        imgui.same_line()
+        self._button("Help", "toggle_help", self._tip("toggle_help"))
+
         imgui.separator_text("Keys")
         self._button("Set", "set_key", self._tip("set_key"))
         imgui.same_line()
@@ -177,7 +188,9 @@ class Panel:
         imgui.same_line()
         self._button("Jump", "jump_to_key", self._tip("jump_to_key"), enabled=ed.selected_key is not None)
         weights = rig.weights_at(ed.handle) if len(rig) else np.zeros(0)
-        if imgui.begin_child("keys", (0, 150), imgui.ChildFlags_.borders):
+        rows = min(max(len(rig), 3), 8)  # the list grows with the keys, then scrolls
+        if imgui.begin_child("keys", (0, rows * imgui.get_text_line_height_with_spacing() + 8),
+                             imgui.ChildFlags_.borders):
             for i, key in enumerate(rig.keys):
                 p = key.position
                 w = round(float(weights[i]), 2) + 0.0  # no "-0.00"
@@ -220,6 +233,11 @@ class Panel:
         changed, s = imgui.slider_float("smoothing", float(rig.smoothing), 0.0, 1.0, "%.3f")
         if changed:
             self._apply(lambda: ed.set_setting("smoothing", float(s)))
+        options = ["off", *ed.skeleton.joints]
+        current = options.index(rig.ik.effector) if rig.ik is not None else 0
+        changed, new = imgui.combo("IK effector", current, options)
+        if changed and new != current:
+            self._apply(lambda: ed.set_ik(None if new == 0 else options[new]))
         imgui.pop_item_width()
 
         imgui.separator_text("Handle and pose")
@@ -243,14 +261,6 @@ class Panel:
         imgui.text_colored(DIM_COLOR, ed.device_status)
         imgui.pop_text_wrap_pos()
 
-        imgui.separator_text("File")
-        imgui.set_next_item_width(PANEL_WIDTH - 20)
-        _, self.file_path = imgui.input_text("##file", self.file_path)
-        self._button("Open", "open", self._tip("open"))
-        imgui.same_line()
-        self._button("Save", "save", self._tip("save"))
-        imgui.same_line()
-        self._button("Help", "toggle_help", self._tip("toggle_help"))
         imgui.end()
 
     def _apply(self, fn) -> None:

@@ -151,6 +151,7 @@ class ViewerWindow:
                 "for images without a window use: puppet render RIG --handle X,Y,Z --out frame.png"
             )
         self.window = self._create_window(size, visible, title)
+        self._shown_title = title
         self.on_resize(None, *glfw.get_window_size(self.window))
         self.on_framebuffer_resize(None, *glfw.get_framebuffer_size(self.window))
         glfw.make_context_current(self.window)
@@ -477,6 +478,10 @@ class ViewerWindow:
             dt = min(now - self._time, 0.25)
         self._time = now
         self.editor.update(dt)
+        title = self._title()
+        if title != self._shown_title:
+            glfw.set_window_title(self.window, title)
+            self._shown_title = title
         fb = target if target is not None else self.ctx.screen
         # The view's rectangle in framebuffer pixels (HiDPI: framebuffer ≠ window size).
         fw, fh = fb.size if target is not None else self.framebuffer_size
@@ -495,6 +500,11 @@ class ViewerWindow:
         if target is None:
             glfw.swap_buffers(self.window)
         self.frame_time = glfw.get_time() - now
+
+    def _title(self) -> str:
+        ed = self.editor
+        name = ed.path.name if ed.path else (ed.rig.name or ed.rig.skeleton.name or "new rig")
+        return f"puppet — {name}{' *' if ed.dirty else ''}"
 
     def _multisampled(self, size):
         """The multisampled framebuffer the 3D view is drawn into, resized with the window."""
@@ -549,8 +559,7 @@ class ViewerWindow:
 def run(rig, path=None, size=(1280, 720), samples: int | None = None) -> int:
     """Open the window for ``rig`` (from file ``path`` or a built-in) and run until closed."""
     editor = Editor(rig, path)
-    window = ViewerWindow(editor, size=size, samples=samples,
-                          title=f"puppet — {path.name if path else (rig.name or rig.skeleton.name)}")
+    window = ViewerWindow(editor, size=size, samples=samples)
     try:
         return window.run()
     finally:
