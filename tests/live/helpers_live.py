@@ -51,10 +51,11 @@ class UnpluggedTransport(Transport):
 
     finite = False
 
-    def __init__(self, log, lose_after: int, lost_for: float, interval: float = 0.002, limit: int | None = None):
+    def __init__(self, log, lose_after: int, lost_for: float, interval: float = 0.002, limit: int | None = None,
+                 chunks: list[bytes] | None = None):
         self.reader = LogReader(log)
         self.header = None  # a live device describes itself (no log header to inherit)
-        self.chunks = [c.data for c in self.reader][:limit]
+        self.chunks = list(chunks) if chunks is not None else [c.data for c in self.reader][:limit]
         self.lose_after = lose_after
         self.lost_for = lost_for
         self.interval = interval

@@ -282,3 +282,55 @@ def test_reader_thread_processes_samples_while_the_gui_thread_edits(tmp_path):
     np.testing.assert_allclose(take.handles, handles, atol=2e-6)
     assert sorted(e.kind for e in take.events) == ["key_set", "key_set"]
     assert len(take.final_rig()) == 8 == len(s.rig)
+
+
+def test_a_steady_push_on_a_silent_cap_keeps_moving_the_handle(tmp_path):
+    # Full push right (tx = +350 counts), then the cap sends nothing more while held.
+    push = [bytes.fromhex("015e0100000000"), bytes.fromhex("02000000000000")]
+    device, transport = unpluggable_spacemouse(WAVE_LOG, lose_after=-1, lost_for=0.0, chunks=push)
+    s = LiveSession(device, rigs.load("wave"), config=default_config())
+    path = s.start_recording(tmp_path / "push.take.jsonl")
+    start = time.monotonic()
+    while time.monotonic() - start < 0.4:
+        s.step(0.01)
+    s.close()
+    take = Take.load(path)
+    assert len(take) > 10  # samples kept coming from the integration, not from the device
+    dx = np.diff(take.handles[:, 0])
+    assert np.all(dx >= 0) and take.handles[-1, 0] - take.handles[0, 0] > 0.1
+    # At the default gain (0.8 m/s at full push) the handle moves with the clock.
+    speed = (take.handles[-1, 0] - take.handles[1, 0]) / (take.times[-1] - take.times[1])
+    assert speed == pytest.approx(0.8, rel=0.05)
+
+
+def test_disk_full_while_recording_is_reported_and_nothing_is_lost(tmp_path):
+    import os
+
+    messages = []
+    device = open_device(f"replay:{WAVE_LOG}?speed=0")
+    s = LiveSession(device, rigs.load("wave"), config=default_config(), on_message=messages.append)
+    path = s.start_recording(tmp_path / "full.take.jsonl")
+    for _ in range(200):
+        s.step()
+    writer = s._recording.writer
+    writer.flush()
+    # The disk fills up: from now on every write fails with ENOSPC (/dev/full).
+    saved = os.dup(writer._fd)
+    full = os.open("/dev/full", os.O_WRONLY)
+    os.dup2(full, writer._fd)
+    for _ in range(300):
+        s.step()
+    writer.flush()
+    s.step()
+    assert any("No space left" in m for m in messages), messages
+    assert s.status().error and "No space left" in s.status().error
+    assert s.recording  # the performance goes on
+    # Space is freed: everything kept in memory reaches the file.
+    os.dup2(saved, writer._fd)
+    os.close(saved)
+    os.close(full)
+    s.run()
+    s.close()
+    assert any("writing again" in m for m in messages)
+    take = Take.load(path)
+    assert len(take) == 1526 and not take.truncated
