@@ -74,7 +74,7 @@ def _device(camera: Camera, settings: HandSettings | None = None) -> Device:
     return Device(info, transport, HandParser(settings), retry_interval=0.01)
 
 
-def test_unplugged_mid_session_is_reported_retried_and_resumed(frames):
+def test_unplugged_mid_session_is_reported_retried_and_resumed(frames, truth):
     camera = Camera(frames[:20], unplug_at=8, replug_after_attempts=3)
     device = _device(camera).open()
     mapping = AbsoluteMapping(filter=OneEuroFilter())
@@ -95,9 +95,13 @@ def test_unplugged_mid_session_is_reported_retried_and_resumed(frames):
     assert len(samples) == 20  # every frame before and after the loss made a sample
     seqs = [int(round(s.device_t * 20)) for s in samples]
     assert seqs == list(range(20))
-    # the handle held during the loss and went on smoothly afterwards
-    steps = np.linalg.norm(np.diff(np.array(handles), axis=0), axis=1)
-    assert steps.max() < 0.04
+    # every sample, before and after the loss, is where the hand really was ...
+    for s in samples:
+        assert np.linalg.norm(s.position - truth["position"][int(round(s.device_t * 20))]) < 0.01
+    # ... and the handle only ever moved towards the hand, never past it (no jump)
+    h = np.array(handles)
+    p = np.array([s.position for s in samples])
+    assert np.all(np.linalg.norm(np.diff(h, axis=0), axis=1) <= np.linalg.norm(p[1:] - h[:-1], axis=1) + 1e-9)
 
 
 def test_camera_never_coming_back_keeps_the_session_alive(frames):

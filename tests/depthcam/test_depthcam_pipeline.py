@@ -92,3 +92,44 @@ def test_bad_spec_options_are_one_line_errors():
         registry.driver("depthcam").open_spec("", {"fps": "500"})
     with pytest.raises(PuppetError, match="near"):
         registry.driver("depthcam").open_spec("", {"near": "far"})
+    with pytest.raises(PuppetError, match="unknown depthcam option 'nera'"):
+        registry.driver("depthcam").open_spec("", {"nera": "0.4"})
+
+
+def test_a_closed_depthai_queue_reads_as_a_lost_camera(frames):
+    """OakSource.get on real depthai objects (a host pipeline stands in for the camera's)."""
+
+    class Frames(dai.node.ThreadedHostNode):
+        def __init__(self) -> None:
+            super().__init__()
+            self.out = self.createOutput()
+
+        def run(self) -> None:
+            depth, K, t = frames[0]
+            self.out.send(P.make_imgframe(depth, K, 0, t))
+            while self.isRunning():
+                import time
+
+                time.sleep(0.01)
+
+    pipeline = dai.Pipeline(False)
+    node = pipeline.create(Frames)
+    q = node.out.createOutputQueue(maxSize=4, blocking=False)
+    source = P.OakSource()
+    source._pipeline, source._queue = pipeline, q  # what open() sets up on a camera
+    pipeline.start()
+    try:
+        frame = source.get(5.0)
+        assert frame is not None and frame.getSequenceNum() == 0
+        assert source.get(0.05) is None  # nothing more yet: a timeout, not an error
+        q.close()  # the link went away
+        with pytest.raises(OSError, match="closed"):
+            source.get(0.05)
+    finally:
+        pipeline.stop()
+        pipeline.wait()
+    with pytest.raises(OSError, match="stopped"):
+        source.get(0.05)
+    source.close()
+    with pytest.raises(OSError, match="not open"):
+        source.get(0.05)

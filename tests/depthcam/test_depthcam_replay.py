@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 import puppet.devices as devices
 from puppet.devices.base import Chunk
@@ -94,6 +95,13 @@ def test_damaged_frames_in_a_log_are_skipped_not_fatal(frames):
     assert parser.feed(bad_png) == [] and parser.feed(bad_meta) == [] and parser.feed(wrong_size) == []
     assert parser.stats.skipped == 3
     assert len(parser.feed(Chunk(0.2, good.data, good.meta))) == 1
+
+
+def test_replay_rejects_misspelt_options(recording):
+    from puppet.errors import PuppetError
+
+    with pytest.raises(PuppetError, match="unknown depthcam option 'tow_hands'"):
+        devices.open(f"replay:{recording}?speed=0&tow_hands=1")
 
 
 def test_replay_options_override_recorded_settings(recording):

@@ -84,6 +84,15 @@ def _float(options: dict, name: str, default: float) -> float:
         raise PuppetError(f"depthcam option {name}={options[name]!r}: not a number") from None
 
 
+def _check_options(options: dict) -> None:
+    from dataclasses import fields
+
+    known = {f.name for f in fields(HandSettings)} | set(_CAMERA_OPTIONS) | set(_TRACKING_OPTIONS)
+    unknown = sorted(set(options) - known)
+    if unknown:
+        raise PuppetError(f"unknown depthcam option {unknown[0]!r}; known: {', '.join(sorted(known))}")
+
+
 def _settings(header_settings: dict | None, options: dict) -> HandSettings:
     merged = dict(header_settings or {})
     merged.update(options)
@@ -92,6 +101,7 @@ def _settings(header_settings: dict | None, options: dict) -> HandSettings:
 
 def parser_for(header: dict, options: dict) -> HandParser:
     """The parser of a depth log: the recorded hand settings, overridden by ``options``."""
+    _check_options(options)
     recorded = header.get("hand") if isinstance(header.get("hand"), dict) else {}
     settings = _settings(recorded, options)
     tracking = {name: _float(options, name, default) for name, default in
@@ -106,6 +116,7 @@ def open_spec(target: str, options: dict[str, str]) -> Device:
 
     if not installed():
         raise DeviceError("depthai not installed: pip install 'puppet[depthcam]'")
+    _check_options(options)
     settings = _settings(None, options)
     fps = _float(options, "fps", 60.0)
     if not 1.0 <= fps <= 120.0:

@@ -168,11 +168,18 @@ class OakSource:
             raise DeviceError(f"OAK camera {found[0].getDeviceId()}: cannot start ({err})") from None
 
     def get(self, timeout: float):
+        """The next depth ``ImgFrame``, or None after ``timeout`` s; ``OSError`` if the camera is gone."""
         if self._queue is None or self._pipeline is None:
             raise OSError("camera not open")
         if not self._pipeline.isRunning():
             raise OSError("the camera's pipeline stopped")
-        return self._queue.get(datetime.timedelta(seconds=max(timeout, 0.0)))
+        dai = require_depthai()
+        try:
+            return self._queue.get(datetime.timedelta(seconds=max(timeout, 0.0)))
+        except RuntimeError as err:  # X_LINK_ERROR and friends
+            raise OSError(str(err)) from None
+        except dai.MessageQueue.QueueException as err:  # the link closed the queue
+            raise OSError(f"depth queue closed ({err})") from None
 
     def close(self) -> None:
         pipeline, device = self._pipeline, self._device
