@@ -26,7 +26,8 @@ import numpy as np
 RATE = 240.0
 
 
-def _measure(protocol: str, seconds: float) -> np.ndarray:
+def _measure(protocol: str, seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame: (write → consumer, arrival → consumer) in seconds."""
     from ..devices import trackers
 
     count = int(seconds * RATE)
@@ -45,12 +46,14 @@ def _measure(protocol: str, seconds: float) -> np.ndarray:
                 raise RuntimeError("the tracker simulator did not start")
             device = trackers.open_spec(f"{protocol}:{path}", {"timeout": "5"})
             arrivals = []
+            stamps = []
             with device:
                 deadline = time.monotonic() + seconds + 5.0
                 while time.monotonic() < deadline and len(arrivals) < count:
                     sample = device.read(0.1)
                     if sample is not None:
                         arrivals.append(time.monotonic())
+                        stamps.append(sample.t)  # when the transport saw the bytes
             proc.wait(timeout=10)
             writes = json.loads(times.read_text())
         finally:
@@ -58,9 +61,11 @@ def _measure(protocol: str, seconds: float) -> np.ndarray:
                 proc.terminate()
                 proc.wait(timeout=5)
     n = min(len(arrivals), len(writes))
-    lat = np.array(arrivals[:n]) - np.array(writes[:n])
+    done = np.array(arrivals[:n])
+    lat = done - np.array(writes[:n])
+    ours = done - np.array(stamps[:n])
     # The first samples come from the set-up probe, held until the open returns: skip them.
-    return lat[5:]
+    return lat[5:], ours[5:]
 
 
 def _parse_cost(protocol: str) -> float:
@@ -86,12 +91,17 @@ def run(quick: bool = False) -> dict:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     rows = []
     flat = {"serial_load_average": round(load, 2)}
-    lat = _measure("liberty", seconds) * 1000.0
+    lat, ours = _measure("liberty", seconds)
+    lat, ours = lat * 1000.0, ours * 1000.0
     if len(lat):
         p50, p99, worst = (float(np.percentile(lat, q)) for q in (50, 99, 100))
         rows.append(["Liberty 240 Hz p50", f"{p50:.3f} ms", f"{len(lat)} frames, simulator in its own process"])
         rows.append(["Liberty 240 Hz p99", f"{p99:.3f} ms", "target ≤ 1 ms" + (" (met)" if p99 <= 1 else " (missed)")])
         rows.append(["Liberty 240 Hz max", f"{worst:.3f} ms", f"load average {load:.1f} on {os.cpu_count()} cores"])
+        o50, o99 = (float(np.percentile(ours, q)) for q in (50, 99))
+        rows.append(["  of which in puppet p50", f"{o50:.3f} ms", "bytes read → sample returned (parser, Device)"])
+        rows.append(["  of which in puppet p99", f"{o99:.3f} ms", "the rest is the kernel's pty and scheduling"])
+        flat.update({"serial_liberty_puppet_p50_ms": round(o50, 4), "serial_liberty_puppet_p99_ms": round(o99, 4)})
         flat.update({"serial_liberty_p50_ms": round(p50, 4), "serial_liberty_p99_ms": round(p99, 4),
                      "serial_liberty_max_ms": round(worst, 4), "serial_liberty_samples": int(len(lat))})
     else:
