@@ -138,3 +138,19 @@ def test_frames_agree_across_formats(take):
 def test_chain_skeleton_fixture_is_valid(helpers):
     sk = helpers.chain_skeleton()
     assert len(sk) == 5 and sk.children(0) == [1]
+
+
+def test_export_of_poses_made_elsewhere(tmp_path, take, rig):
+    """Poses computed by another model (e.g. a walk's stance rigs) export as given."""
+    from bvh import Bvh
+
+    n = len(take.frame_times(30))
+    rest = rig.skeleton.rest_pose()
+    poses = type(rest)(np.tile(rest.root, (n, 1)) + [[0.0, 0.0, 0.01 * i] for i in range(n)],
+                       np.tile(rest.rotations, (n, 1, 1, 1)))
+    doc = Bvh(export(take, tmp_path / "given.bvh", poses=poses).read_text())
+    values = np.array([[float(v) for v in frame] for frame in doc.frames])
+    np.testing.assert_allclose(values[:, 3:], 0.0, atol=1e-6)
+    np.testing.assert_allclose(values[:, 2], 0.01 * np.arange(n), atol=1e-6)
+    with pytest.raises(ValueError, match="one per frame at 30 fps"):
+        export(take, tmp_path / "bad.bvh", poses=poses[:3])

@@ -63,7 +63,10 @@ def export(take, out_path, fps: float = 30, rig=None, progress: Callable[[int, i
     progress : callable, optional
         ``progress(done, total)`` while working (a :class:`puppet.progress.Progress`).
     **options
-        Passed to the writer (e.g. ``width``/``height`` for video).
+        Passed to the writer: ``poses`` (a batch Pose, one per frame of
+        ``take.frame_times(fps)``, to export poses computed elsewhere instead of
+        evaluating the rig; every format but ``.png``), ``width``/``height``/
+        ``samples``/``camera``/``poster`` (video), ``detail`` (glTF mesh segments).
 
     Returns
     -------

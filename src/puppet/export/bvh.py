@@ -28,11 +28,11 @@ from .frames import EULER_ORDER, Frames
 CHANNEL_NAMES = {"X": "Xrotation", "Y": "Yrotation", "Z": "Zrotation"}
 
 
-def write(take, path, fps: float = 30, rig=None, progress=None, **options) -> Path:
+def write(take, path, fps: float = 30, rig=None, progress=None, poses=None, **options) -> Path:
     """Export ``take`` at ``fps`` as BVH to ``path`` (atomically)."""
     if options:
         raise TypeError(f"BVH export takes no options {sorted(options)}")
-    frames = Frames(take, fps, rig, progress=progress)
+    frames = Frames(take, fps, rig, progress=progress, poses=poses)
     text = to_text(frames)
     with atomic_output(path) as tmp:
         Path(tmp).write_text(text, encoding="ascii", newline="\n")

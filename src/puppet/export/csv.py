@@ -45,11 +45,11 @@ def table(frames: Frames) -> np.ndarray:
     ], axis=1)
 
 
-def write(take, path, fps: float = 30, rig=None, progress=None, **options) -> Path:
+def write(take, path, fps: float = 30, rig=None, progress=None, poses=None, **options) -> Path:
     """Export ``take`` at ``fps`` as CSV to ``path`` (atomically)."""
     if options:
         raise TypeError(f"CSV export takes no options {sorted(options)}")
-    frames = Frames(take, fps, rig, progress=progress)
+    frames = Frames(take, fps, rig, progress=progress, poses=poses)
     values = table(frames)
     out = io.StringIO()
     out.write(",".join(columns(frames.skeleton)) + "\n")

@@ -37,18 +37,27 @@ class Frames:
         The handle in the world (root motion applied), metres.
     poses : Pose
         Batch of F poses: ``root`` (F, 3) world metres, ``rotations`` (F, m, 3, 3) local.
+        Computed from the take with ``rig`` unless given.
     """
 
-    def __init__(self, take, fps: float = 30, rig=None, progress=None):
+    def __init__(self, take, fps: float = 30, rig=None, progress=None, poses: Pose | None = None):
         self.take = take
         self.fps = float(fps)
         take_times = take.frame_times(self.fps)
         self.times = take_times - take_times[0]
         self.handles, _ = take.sample_at(take_times)
         self.world_handles = take.world_handles(self.fps)
-        self.poses: Pose = take.poses(rig=rig, fps=self.fps, progress=progress)
         self.rig = rig if rig is not None else take.final_rig()
         self.skeleton = self.rig.skeleton
+        if poses is None:
+            poses = take.poses(rig=rig, fps=self.fps, progress=progress)
+        else:
+            # Poses made elsewhere (e.g. a walk's stance-switching rigs), one per frame.
+            want = (len(self.times), len(self.skeleton), 3, 3)
+            if not poses.batched or poses.rotations.shape != want:
+                raise ValueError(f"poses must be a batch of shape {want} (one per frame at {fps:g} fps), "
+                                 f"got {poses.rotations.shape}")
+        self.poses: Pose = poses
 
     def __len__(self) -> int:
         return int(self.times.shape[0])

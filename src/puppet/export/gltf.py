@@ -36,7 +36,8 @@ ARRAY_BUFFER = 34962
 ELEMENT_ARRAY_BUFFER = 34963
 
 
-def write(take, path, fps: float = 30, rig=None, progress=None, detail: int = 16, **options) -> Path:
+def write(take, path, fps: float = 30, rig=None, progress=None, detail: int = 16, poses=None,
+          **options) -> Path:
     """Export ``take`` at ``fps`` to ``path`` (``.glb`` or ``.gltf``), atomically.
 
     ``detail`` is the number of segments around spheres and capsules.
@@ -44,7 +45,7 @@ def write(take, path, fps: float = 30, rig=None, progress=None, detail: int = 16
     if options:
         raise TypeError(f"glTF export takes no options {sorted(options)}")
     path = Path(path)
-    frames = Frames(take, fps, rig, progress=progress)
+    frames = Frames(take, fps, rig, progress=progress, poses=poses)
     name = take.path.name.split(".")[0] if take.path else "take"
     doc, blob = build(frames, detail=detail, name=name)
     if path.suffix.lower() == ".glb":

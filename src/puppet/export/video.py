@@ -21,7 +21,8 @@ MAX_GIF_FPS = 50
 
 
 def write(take, path, fps: float = 30, rig=None, progress=None, width: int | None = None,
-          height: int | None = None, samples: int = 4, camera=None, poster=None, **options) -> Path:
+          height: int | None = None, samples: int = 4, camera=None, poster=None, poses=None,
+          **options) -> Path:
     """Render ``take`` at ``fps`` to ``path`` (``.mp4`` or ``.gif``), atomically.
 
     Parameters
@@ -35,6 +36,8 @@ def write(take, path, fps: float = 30, rig=None, progress=None, width: int | Non
         A fixed camera; by default one framing every frame of the take.
     poster : str or Path, optional
         Also save the middle frame as a PNG here.
+    poses : Pose, optional
+        One pose per frame to draw instead of evaluating the rig (see :class:`Frames`).
     progress : callable, optional
         ``progress(done, total)`` in frames (evaluation, then rendering).
     """
@@ -51,7 +54,7 @@ def write(take, path, fps: float = 30, rig=None, progress=None, width: int | Non
     w, h = int(width or w), int(height or h)
     if suffix == ".mp4":
         w, h = w + w % 2, h + h % 2
-    frames = Frames(take, fps, rig)
+    frames = Frames(take, fps, rig, poses=poses)
     total = len(frames)
     renderer, cam = _renderer_and_camera(frames, (w, h), samples, camera)
     middle: list[np.ndarray] = []
