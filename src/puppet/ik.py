@@ -49,7 +49,9 @@ from .skeleton import Pose, Skeleton
 __all__ = [
     "ChainError",
     "IKInfo",
+    "candidate_chains",
     "default_chain",
+    "effectors",
     "solve",
     "solve_batch",
     "validate_chain",
@@ -141,6 +143,28 @@ def default_chain(skeleton: Skeleton, effector) -> list[int]:
             " name a chain explicitly (the root may be included)"
         )
     return chain[::-1]
+
+
+def candidate_chains(skeleton: Skeleton, effector) -> list[list[int]]:
+    """Every chain IK could bend for ``effector``, shortest first (for a panel's choice list).
+
+    Each is an unbroken parent path ending at the effector's parent: ``[parent]``,
+    ``[grandparent, parent]``, … up to and including the root. The entry equal to
+    :func:`default_chain` is the sensible default.
+
+    Returns
+    -------
+    list of list of int
+        Empty for the root (nothing above it).
+    """
+    e = _joint_index(skeleton, effector, "effector")
+    above = skeleton.chain(e)[:-1]
+    return [above[i:] for i in range(len(above) - 1, -1, -1)]
+
+
+def effectors(skeleton: Skeleton) -> list[int]:
+    """Joints that can be IK effectors with a default chain (all but the root and its children)."""
+    return [j for j in range(len(skeleton)) if skeleton.parents[j] > 0]
 
 
 def validate_chain(skeleton: Skeleton, effector, chain) -> np.ndarray:

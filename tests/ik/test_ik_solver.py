@@ -323,3 +323,21 @@ def test_lamp_head_and_a_chain_that_includes_the_root():
     assert np.linalg.norm(sk.positions(got)[e] - target) <= TOL
     assert np.array_equal(got.root, seed.root)
     assert not np.allclose(got.rotations[0], np.eye(3))
+
+
+def test_chain_choices_for_a_panel():
+    sk = HUMANOID
+    names = lambda idx: [sk.joints[j] for j in idx]  # noqa: E731
+    choices = [names(c) for c in ik.candidate_chains(sk, "r_wrist")]
+    assert choices == [["r_elbow"], ["r_shoulder", "r_elbow"], ["chest", "r_shoulder", "r_elbow"],
+                       ["spine", "chest", "r_shoulder", "r_elbow"],
+                       ["pelvis", "spine", "chest", "r_shoulder", "r_elbow"]]
+    assert names(ik.default_chain(sk, "r_wrist")) in choices
+    for c in ik.candidate_chains(sk, "l_ankle"):
+        assert list(ik.validate_chain(sk, "l_ankle", c)) == c
+    assert ik.candidate_chains(sk, "pelvis") == []
+    eff = names(ik.effectors(sk))
+    assert "pelvis" not in eff and "spine" not in eff and "l_hip" not in eff
+    assert {"r_wrist", "l_ankle", "head"} <= set(eff)
+    for j in ik.effectors(sk):
+        ik.default_chain(sk, j)  # never raises for an offered effector
