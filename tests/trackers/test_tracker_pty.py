@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -158,3 +161,27 @@ def test_port_without_permission_is_a_clear_error(simulator, port_path):
     os.chmod(os.path.realpath(port_path), 0)
     with pytest.raises(DeviceError, match="permission denied.*dialout"):
         trackers.open_spec(f"line:{port_path}", {}).open()
+
+
+def test_simulator_command_line_serves_a_port(tmp_path):
+    """``python -m puppet.devices.trackers.simulator`` (used by the latency bench and for trying
+    puppet without hardware) serves a port the driver reads."""
+    path, times = tmp_path / "ttySIM", tmp_path / "times.json"
+    proc = subprocess.Popen([sys.executable, "-m", "puppet.devices.trackers.simulator", "fastrak", str(path),
+                             "--stations", "1,2", "--count", "40", "--times", str(times)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().startswith("simulating fastrak")
+        got = []
+        with trackers.open_spec(f"fastrak:{path}", {"timeout": "5"}) as device:
+            deadline = time.monotonic() + 10
+            while len(got) < 40 and time.monotonic() < deadline:
+                sample = device.read(0.1)
+                if sample is not None:
+                    got.append(sample)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert len(got) == 40 and {s.station for s in got} == {1, 2}
+    assert len(json.loads(times.read_text())) == 40
