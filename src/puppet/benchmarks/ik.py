@@ -98,11 +98,28 @@ def run(quick: bool = False) -> dict:
     rows.append(["humanoid leg, solve_batch", f"{per:.1f} µs/pose", f"{len(seeds)} poses in one call"])
     out["leg_batch_us_per_pose"] = round(float(per), 2)
 
+    from .. import rigs
+    from ..walk import Walker
+
+    walker = Walker(rigs.load("walk"))
+    frames = []
+    for i in range(120 if quick else 480):
+        t0 = time.perf_counter()
+        walker.step(1 / 60, (0.0, 1.2), 0.2 if i % 240 > 120 else 0.0)
+        frames.append(time.perf_counter() - t0)
+    frame_us = float(np.median(frames[5:])) * 1e6
+    rows.append(["walking: Walker.step (pose incl. IK)", f"{frame_us:.0f} µs/frame",
+                 f"median; {walker.steps} steps taken"])
+    out["walk_frame_us"] = round(frame_us, 1)
+
     take = demo_walk(seconds=4.0 if quick else 8.0)
     slide = foot_sliding(take)
     rows.append(["demo walk: stance foot slide", f"{slide['max_mm']:.4f} mm",
                  f"max per stance over {slide['stances']} stances (target ≤ 1 mm)"])
     rows.append(["demo walk: steps", f"{take.steps}", f"{take.distance:.2f} m in {take.times[-1]:.1f} s"])
+    rows.append(["demo walk: planting", f"{slide['plant_gap_mm']:.2f} mm",
+                 f"largest drop of a foot onto its footfall; pose jump at hand-over {slide['plant_jump']:.4f}"])
     out["walk_slide_max_mm"] = round(slide["max_mm"], 6)
+    out["walk_plant_gap_mm"] = round(slide["plant_gap_mm"], 4)
     out["walk_stances"] = slide["stances"]
     return {"title": "IK (damped least squares) and walking", "rows": rows, "json": out}
