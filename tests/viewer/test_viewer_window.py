@@ -194,6 +194,7 @@ def click(win, label):
     """Click a panel button through imgui's input queue, as a user would."""
     io = win.panel.impl.io
     win.frame(1 / 60)  # the layout the user sees (the last action may have changed it)
+    assert win.panel.rects[label][3] <= win.size[1], f"{label!r} is below the window's bottom edge"
     x, y = win.panel.center(label)
     io.add_mouse_pos_event(x, y)
     win.frame(1 / 60)

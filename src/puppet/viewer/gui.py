@@ -179,6 +179,10 @@ class Panel:
         imgui.same_line()
         self._button("Save", "save", self._tip("save"))
         imgui.same_line()
+        self._button("Undo", "undo", self._tip("undo"), enabled=ed.can_undo)
+        imgui.same_line()
+        self._button("Redo", "redo", self._tip("redo"), enabled=ed.can_redo)
+        imgui.same_line()
         self._button("Help", "toggle_help", self._tip("toggle_help"))
 
         imgui.separator_text("Keys")
@@ -250,9 +254,6 @@ class Panel:
         self._button("Reset joint", "reset_joint", self._tip("reset_joint"), enabled=ed.selected_joint is not None)
         imgui.same_line()
         self._button("Reset pose", "reset_pose", self._tip("reset_pose"))
-        self._button("Undo", "undo", self._tip("undo"), enabled=ed.can_undo)
-        imgui.same_line()
-        self._button("Redo", "redo", self._tip("redo"), enabled=ed.can_redo)
         imgui.same_line()
         self._button("Frame all", "frame_all", self._tip("frame_all"))
 
