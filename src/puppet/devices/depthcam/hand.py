@@ -10,8 +10,10 @@ the nearest surface of hand size inside the working volume. Per frame:
 2. The pixels within ``band`` behind that depth are grouped on a grid of
    ``cell`` × ``cell`` pixel cells (8-connected), which bridges stereo holes inside
    the hand without merging separate hands.
-3. The largest group is the hand: its centroid ``(u, v)`` in pixels and its median
-   depth ``Z`` give, with the frame's own intrinsics ``K``,
+3. The largest group is the hand. Around its median depth (±25 mm: a tilted palm stays
+   whole, the forearm behind it drops out) its silhouette centroid ``(u, v)`` in
+   pixels (rows and columns filled in, so holes inside the hand do not pull it) and
+   median depth ``Z`` give, with the frame's own intrinsics ``K``,
    ``X = (u - cx) Z / fx``, ``Y = (v - cy) Z / fy``.
 4. A confidence in 0..1 from the blob's physical area (``pixels · Z² / (fx fy)``,
    independent of distance), its share of stereo holes and whether it touches the
@@ -27,8 +29,9 @@ sends them). Positions are metres in the camera frame as depthai gives it: +X ri
 depth frame (the rectified left mono camera by default). Pixel centres are at
 integer coordinates (OpenCV convention, as depthai's intrinsics are).
 
-The whole step is four passes over the frame in numba kernels; about 0.5 ms for
-640 × 400 on one core (see ``puppet bench``).
+The step runs in numba kernels: a quarter-resolution pass for the depth histogram and
+the hole counts, one full pass per depth band tried, and passes over the hand's box
+only; about 1 ms per 640 × 400 frame on one core (``puppet bench``, section "hand").
 """
 
 from __future__ import annotations
@@ -264,32 +267,6 @@ def _groups(depth, y0, y1, x0, x1, lo, hi, excl, cell, colcell, holes, total):
 
 
 @numba.njit(cache=True)
-def _median_depth(depth, y0, y1, x0, x1, lo, hi, labels, k, cell, cbox):
-    """Median of the in-band depths (mm) of group k, interpolated inside its 1 mm bin.
-
-    Only the group's cell bounds ``cbox = (cx0, cy0, cx1, cy1)`` are visited."""
-    hist = np.zeros(hi - lo + 1, np.int64)
-    ya = y0 + cbox[1] * cell
-    yb = min(y1, y0 + cbox[3] * cell)
-    xa = x0 + cbox[0] * cell
-    xb = min(x1, x0 + cbox[2] * cell)
-    for y in range(ya, yb):
-        cy = (y - y0) // cell
-        for x in range(xa, xb):
-            if labels[cy, (x - x0) // cell] == k:
-                d = np.int32(depth[y, x])
-                if d >= lo and d <= hi:
-                    hist[d - lo] += 1
-    half = hist.sum() / 2.0
-    acc = 0.0
-    for i in range(hist.size):
-        if hist[i] > 0 and acc + hist[i] >= half:
-            return lo + i + (half - acc) / hist[i] - 0.5
-        acc += hist[i]
-    return 0.0
-
-
-@numba.njit(cache=True)
 def _refine(depth, y0, y1, x0, x1, lo, hi, labels, k, cell, cbox):
     """Pixel count, silhouette centroid ``(u, v)`` and median depth (mm) of group k's depths in [lo, hi].
 
@@ -445,15 +422,14 @@ class HandExtractor:
         if count < s.min_pixels:
             return None
         cbox = stats[k, 1:5].astype(np.int64)
-        z = _median_depth(depth, y0, y1, x0, x1, zn, band_hi, labels, k, s.cell, cbox)
-        u = v = None
+        _, u, v, z = _refine(depth, y0, y1, x0, x1, zn, band_hi, labels, k, s.cell, cbox)
+        half = min(25.0, s.band * 500.0)
         for _ in range(2):
             # the palm is the part of the blob around its median depth; a half-width
             # of 25 mm (or the band, if narrower) keeps a palm tilted by 30°
-            half = min(25.0, s.band * 500.0)
             n, u2, v2, z2 = _refine(depth, y0, y1, x0, x1, int(z - half), int(z + half) + 1, labels, k, s.cell,
                                     cbox)
-            if n < s.min_pixels and u is not None:
+            if n < s.min_pixels:
                 break
             u, v, z = u2, v2, z2
         area = count * (z / 1000.0) ** 2 / (fx * fy)
