@@ -240,6 +240,7 @@ class TakeWriter:
             # The header goes to disk now: a take killed in its first 100 ms still has its rig.
             _write_all(self._fd, head)
             os.fsync(self._fd)
+            fsync_dir(self.path.absolute().parent)  # the new name survives a power cut too
         except OSError as err:
             os.close(self._fd)
             raise PuppetError(f"{self.path}: cannot write the take: {err.strerror}") from None
@@ -380,6 +381,20 @@ class TakeWriter:
                 self.close()
         except Exception:
             pass
+
+
+def fsync_dir(folder) -> None:
+    """``fsync`` a folder so a file created or renamed in it survives a power cut (POSIX only)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass  # some filesystems refuse fsync on folders; the data itself is synced
+    finally:
+        os.close(fd)
 
 
 def _write_all(fd: int, data: bytes) -> None:
@@ -1051,6 +1066,7 @@ def _atomic_write(path: Path, data: bytes) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        fsync_dir(path.absolute().parent)
     except OSError as err:
         try:
             tmp.unlink()

@@ -103,6 +103,8 @@ def atomic_output(path):
 
     On any error the temporary file is removed and ``path`` is left as it was.
     """
+    from ..take import fsync_dir
+
     path = Path(path)
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
     try:
@@ -110,6 +112,7 @@ def atomic_output(path):
         with open(tmp, "rb+") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        fsync_dir(path.absolute().parent)
     except OSError as err:
         _remove(tmp)
         raise PuppetError(f"{path}: cannot write: {err.strerror or err}") from None
