@@ -100,6 +100,17 @@ def build() -> Rig:
     return rig
 
 
+def _same(a, b, tol: float = 1e-9) -> bool:
+    """Equal structure and text, numbers within ``tol`` (last-bit differences across builds)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k], tol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y, tol) for x, y in zip(a, b))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return abs(a - b) <= tol
+    return a == b
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="fail if walk.json is not what this script makes")
@@ -109,7 +120,7 @@ def main(argv=None) -> int:
     if args.check:
         old = json.loads(OUT.read_text()) if OUT.exists() else None
         new = json.loads(text)
-        if old != new:
+        if not _same(old, new):
             print(f"{OUT}: out of date; run python tools/make_walk_rig.py", file=sys.stderr)
             return 1
         return 0
