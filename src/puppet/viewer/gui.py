@@ -193,7 +193,8 @@ class Panel:
         self._button("Jump", "jump_to_key", self._tip("jump_to_key"), enabled=ed.selected_key is not None)
         weights = rig.weights_at(ed.handle) if len(rig) else np.zeros(0)
         rows = min(max(len(rig), 3), 8)  # the list grows with the keys, then scrolls
-        if imgui.begin_child("keys", (0, rows * imgui.get_text_line_height_with_spacing() + 8),
+        pad = imgui.get_style().window_padding.y
+        if imgui.begin_child("keys", (0, rows * imgui.get_text_line_height_with_spacing() + 2 * pad),
                              imgui.ChildFlags_.borders):
             for i, key in enumerate(rig.keys):
                 p = key.position
