@@ -414,6 +414,17 @@ class Walker:
             raise PuppetError(f"walking: dt, root velocity and turn rate must be finite (dt ≥ 0),"
                               f" got dt={dt}, velocity={v.tolist()}, turn={turn_rate}")
         self._sync()
+        # A long frame (a hiccup, a low device rate) is walked in short pieces, so every
+        # footfall in it happens where it should.
+        pieces = max(1, math.ceil(max(math.hypot(v[0], v[1]) * dt / (0.25 * self.stride),
+                                      abs(turn_rate) * dt / 0.1)))
+        if pieces > 1:
+            for _ in range(min(pieces, 10000) - 1):
+                self._advance_and_plant(dt / pieces, v, turn_rate)
+            return self._advance_and_plant(dt / pieces, v, turn_rate)
+        return self._advance_and_plant(dt, v, turn_rate)
+
+    def _advance_and_plant(self, dt: float, v: np.ndarray, turn_rate: float) -> Pose:
         self._age += dt
         start = self.root.copy()
         end = self._advance(start, v, turn_rate, dt)

@@ -235,3 +235,17 @@ def test_editing_the_rig_while_walking_takes_effect(walk_rig):
     # The mirrored key set follows too.
     assert np.allclose(w.rigs[1].keys[i].pose.rotations[sk.index("r_shoulder")],
                        walk.MIRROR @ pose.rotations[sk.index("l_shoulder")] @ walk.MIRROR)
+
+
+def test_a_long_frame_is_walked_in_pieces(walk_rig):
+    smooth = walk.Walker(walk_rig)
+    for _ in range(60):
+        smooth.step(1 / 60, (0.0, 1.2))
+    jumpy = walk.Walker(walk_rig)
+    jumpy.step(1.0, (0.0, 1.2))  # one second in one call: several footfalls
+    assert jumpy.steps == smooth.steps >= 2
+    assert np.allclose(jumpy.root, smooth.root, atol=1e-9)
+    assert np.linalg.norm(jumpy.handle - smooth.handle) < 0.02
+    sk = walk_rig.skeleton
+    foot = sk.index(jumpy.stance_foot)
+    assert np.linalg.norm(sk.positions(jumpy.pose())[foot] - jumpy.handle) <= 1e-4
