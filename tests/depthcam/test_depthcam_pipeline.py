@@ -133,3 +133,18 @@ def test_a_closed_depthai_queue_reads_as_a_lost_camera(frames):
     source.close()
     with pytest.raises(OSError, match="not open"):
         source.get(0.05)
+
+
+def test_frames_without_intrinsics_use_the_cameras_calibration(frames):
+    depth, K, t = frames[3]
+    frame = dai.ImgFrame()
+    frame.setType(dai.ImgFrame.Type.RAW16)
+    frame.setWidth(640)
+    frame.setHeight(400)
+    frame.setFrame(depth)  # and no transformation: depthai reports an identity K
+    chunk = imgframe_chunk(frame, t=0.0, fallback_K=K)
+    assert np.allclose(chunk.meta["K"], K)
+    assert len(HandParser().feed(chunk)) == 1
+    # without a fallback the chunk keeps the invalid K and the parser skips it, counted
+    parser = HandParser()
+    assert parser.feed(imgframe_chunk(frame, t=0.0)) == [] and parser.stats.skipped == 1

@@ -150,6 +150,8 @@ class OakSource:
         self.fps = fps
         self.extended = extended
         self._device = self._pipeline = self._queue = None
+        #: (3, 3) intrinsics from the camera's calibration (None until opened)
+        self.intrinsics: np.ndarray | None = None
 
     def open(self) -> None:
         dai = require_depthai()
@@ -160,6 +162,12 @@ class OakSource:
             raise DeviceError(f"{which}; plug it in (USB3), install udev/70-puppet.rules, then see 'puppet devices'")
         try:
             self._device = dai.Device(found[0])
+            try:  # the rectified left camera's intrinsics, in case a frame carries none
+                calibration = self._device.readCalibration()
+                self.intrinsics = np.asarray(calibration.getCameraIntrinsics(dai.CameraBoardSocket.CAM_B, WIDTH,
+                                                                             HEIGHT), dtype=np.float64)
+            except RuntimeError:
+                self.intrinsics = None
             self._pipeline = dai.Pipeline(self._device)
             self._queue = build_device_pipeline(self._pipeline, self.settings, self.fps, extended=self.extended)
             self._pipeline.start()

@@ -56,11 +56,18 @@ def frame_chunk(depth: np.ndarray, K, t: float, device_t: float | None = None, s
     return Chunk(t=float(t), data=encode_png16(depth, level), meta=meta)
 
 
-def imgframe_chunk(frame, t: float | None = None, level: int = 1) -> Chunk:
-    """The chunk of a depthai RAW16 depth ``dai.ImgFrame`` (its own intrinsics and timestamps)."""
+def imgframe_chunk(frame, t: float | None = None, level: int = 1, fallback_K=None) -> Chunk:
+    """The chunk of a depthai RAW16 depth ``dai.ImgFrame`` (its own intrinsics and timestamps).
+
+    ``fallback_K`` (from the camera's calibration) is used if the frame carries no
+    valid intrinsics.
+    """
     depth = np.ascontiguousarray(frame.getFrame(), dtype=np.uint16)
     transformation = frame.getTransformation()
     K = np.asarray(transformation.getIntrinsicMatrix(), dtype=np.float64)
+    # a frame without a transformation reports an identity K (fx = 1 pixel)
+    if not transformation.isValid() or not K[0, 0] > 1.0 or not K[1, 1] > 1.0:
+        K = np.asarray(fallback_K, dtype=np.float64) if fallback_K is not None else np.zeros((3, 3))
     device_t = frame.getTimestampDevice().total_seconds()
     return frame_chunk(depth, K, time.monotonic() if t is None else t, device_t, frame.getSequenceNum(), level)
 
@@ -104,7 +111,7 @@ class DepthcamTransport(Transport):
             raise OSError(f"depth camera lost: {err}") from None
         if frame is None:
             return None
-        chunk = imgframe_chunk(frame, level=self.level)
+        chunk = imgframe_chunk(frame, level=self.level, fallback_K=getattr(self.source, "intrinsics", None))
         seq = chunk.meta.get("seq")
         if isinstance(seq, int) and self.last_seq is not None and seq > self.last_seq + 1:
             self.frames_dropped += seq - self.last_seq - 1
