@@ -47,6 +47,7 @@ Faults
 
 from __future__ import annotations
 
+import copy
 import errno
 import math
 import os
@@ -337,7 +338,16 @@ class LiveSession:
 
         self.device = device
         self.rig = rig
-        self.mapping = mapping if mapping is not None else mapping_for(device, config)
+        if mapping is None:
+            if config is None:
+                from .devices.config import load_config
+
+                config = load_config()
+            mapping = mapping_for(device, config)
+        self.mapping = mapping
+        #: The mapping settings of the device's kind, kept in each take's meta so the
+        #: raw device log beside it can be turned into the same trajectory again.
+        self.mapping_config = copy.deepcopy(config.get(device.kind)) if isinstance(config, dict) else None
         self.take_path = Path(take_path) if take_path is not None else Path(DEFAULT_TAKE)
         self.on_message = on_message
         self.min_free = int(min_free)
@@ -608,6 +618,8 @@ class LiveSession:
         log_path = devlog_path_for(path)
         info = self.device.info
         session_meta = {"session": "live", "spec": info.spec, "mapping": type(self.mapping).__name__}
+        if self.mapping_config is not None:
+            session_meta["mapping_config"] = self.mapping_config
         session_meta.update(meta or {})
         writer = TakeWriter(path, self.rig, info, devlog=log_path, meta=session_meta, overwrite=overwrite)
         t0 = time.monotonic() if self.host_clock else self._last_device_t

@@ -334,3 +334,23 @@ def test_disk_full_while_recording_is_reported_and_nothing_is_lost(tmp_path):
     assert any("writing again" in m for m in messages)
     take = Take.load(path)
     assert len(take) == 1526 and not take.truncated
+
+
+def test_take_keeps_the_mapping_settings_to_rederive_it_from_the_raw_log(tmp_path):
+    config = default_config()
+    config["spacemouse"]["gain"] = 0.5
+    device = open_device(f"replay:{WAVE_LOG}?speed=0")
+    with LiveSession(device, rigs.load("wave"), config=config) as s:
+        path = s.start_recording(tmp_path / "g.take.jsonl")
+        s.run()
+    take = Take.load(path)
+    meta = take.header["meta"]
+    assert meta["mapping"] == "RateMapping" and meta["mapping_config"]["gain"] == 0.5
+    # The raw log through a mapping with the stored settings gives the take again.
+    from puppet.devices.mapping import mapping_for
+
+    replay = open_device(f"replay:{take.devlog}?speed=0")
+    mapping = mapping_for(replay, {"spacemouse": meta["mapping_config"]})
+    again = np.array([np.array(mapping.update(smp)) for smp in replay])
+    np.testing.assert_allclose(take.handles, again, atol=2e-6)
+    assert not np.allclose(take.handles, expected_handles(WAVE_LOG)[1], atol=1e-3)  # the gain mattered
