@@ -191,3 +191,28 @@ def test_frames_without_usable_depth_give_no_sample_and_no_jump(frames, truth, k
     h = np.array([g[3] for g in got])
     true_speed = np.linalg.norm(np.diff(truth["position"][:12], axis=0), axis=1).max() * 20
     assert (np.linalg.norm(np.diff(h, axis=0), axis=1) / np.diff(t)).max() < 1.2 * true_speed + 0.05
+
+
+def test_a_camera_that_stops_sending_is_reconnected(frames):
+    class Frozen(FakeSource):
+        def get(self, timeout):
+            cam = self.camera
+            if cam.opens == 1 and cam.next == 3:
+                return None  # the link froze: no error, just no frames
+            return super().get(timeout)
+
+    camera = Camera(frames[:6], unplug_at=-1, replug_after_attempts=0)
+    transport = DepthcamTransport(lambda: Frozen(camera), stall=0.05)
+    device = Device(DeviceInfo(kind="depthcam", spec="depthcam:FAKE"), transport, HandParser(), retry_interval=0.01)
+    device.open()
+    got = []
+    for _ in range(500):
+        s = device.read(0.02)
+        if s is not None:
+            got.append(s)
+        if len(got) == 6:
+            break
+    device.close()
+    assert len(got) == 6 and camera.opens == 2
+    assert device.stats.errors == 1 and device.stats.reconnects == 1
+    assert "no frame for" in device.last_error

@@ -2,7 +2,9 @@
 
 Specs: ``depthcam`` (the first OAK found) or ``depthcam:MXID`` (one camera by its
 device id), with options from :class:`~.hand.HandSettings` and the camera, e.g.
-``depthcam?near=0.4&far=1.4&roi=0.1,0,0.9,1&two_hands=1&fps=60&extended=0``.
+``depthcam?near=0.4&far=1.4&roi=0.1,0,0.9,1&two_hands=1&fps=60&extended=0``
+(``level``: PNG zlib level of recorded frames; ``stall``: seconds without a frame
+before the camera counts as lost and is reconnected).
 
 A performer holds a hand towards the camera; each depth frame gives at most one
 :class:`~puppet.devices.base.Sample` with ``position`` = the hand in metres in the
@@ -31,7 +33,7 @@ __all__ = ["Hand", "HandExtractor", "HandParser", "HandSettings", "discover", "e
 
 #: USB vendor id of Luxonis (Movidius) devices
 VENDOR_ID = 0x03E7
-_CAMERA_OPTIONS = ("fps", "extended", "level")
+_CAMERA_OPTIONS = ("fps", "extended", "level", "stall")
 _TRACKING_OPTIONS = ("max_speed", "merge_ratio", "settle", "lost_after")
 
 
@@ -123,7 +125,10 @@ def open_spec(target: str, options: dict[str, str]) -> Device:
         raise PuppetError(f"depthcam option fps={fps:g}: must be 1..120")
     extended = str(options.get("extended", "0")).lower() in ("1", "true", "yes", "on")
     level = int(_float(options, "level", 1))
-    transport = DepthcamTransport(lambda: OakSource(target, settings, fps, extended), level=level)
+    if not 0 <= level <= 9:
+        raise PuppetError(f"depthcam option level={level}: the PNG zlib level must be 0..9")
+    stall = _float(options, "stall", 2.0)
+    transport = DepthcamTransport(lambda: OakSource(target, settings, fps, extended), level=level, stall=stall)
     parser = parser_for({"hand": settings.to_dict()}, {k: v for k, v in options.items() if k in _TRACKING_OPTIONS})
     info = DeviceInfo(kind="depthcam", spec="depthcam" + (f":{target}" if target else ""), model="OAK stereo depth",
                       path=target, vendor_id=VENDOR_ID, protocol=PROTOCOL)

@@ -81,12 +81,17 @@ class DepthcamTransport(Transport):
         Returns a fresh, unopened frame source (a new camera connection each time).
     level : int
         PNG zlib level of the chunks.
+    stall : float
+        Seconds without a frame after which an open camera counts as lost (a USB link
+        can freeze without an error); the device then reconnects.
     """
 
-    def __init__(self, source_factory: Callable[[], object], level: int = 1) -> None:
+    def __init__(self, source_factory: Callable[[], object], level: int = 1, stall: float = 2.0) -> None:
         self.source_factory = source_factory
         self.level = level
+        self.stall = stall
         self.source = None
+        self._last_frame = 0.0
         self.last_seq: int | None = None
         self.frames_dropped = 0
 
@@ -100,6 +105,7 @@ class DepthcamTransport(Transport):
             raise DeviceError(f"depth camera: cannot start ({err}); check the USB cable, or 'puppet devices'") from None
         self.source = source
         self.last_seq = None
+        self._last_frame = time.monotonic()
 
     def read(self, timeout: float) -> Chunk | None:
         if self.source is None:
@@ -110,7 +116,10 @@ class DepthcamTransport(Transport):
             # depthai raises RuntimeError (X_LINK_ERROR...) when the camera goes away
             raise OSError(f"depth camera lost: {err}") from None
         if frame is None:
+            if self.stall > 0 and time.monotonic() - self._last_frame > self.stall:
+                raise OSError(f"depth camera sent no frame for {self.stall:g} s")
             return None
+        self._last_frame = time.monotonic()
         chunk = imgframe_chunk(frame, level=self.level, fallback_K=getattr(self.source, "intrinsics", None))
         seq = chunk.meta.get("seq")
         if isinstance(seq, int) and self.last_seq is not None and seq > self.last_seq + 1:
