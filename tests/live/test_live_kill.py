@@ -33,7 +33,7 @@ def test_kill_9_while_recording_keeps_everything_but_the_last_100_ms(tmp_path):
     seed = int.from_bytes(os.urandom(4), "little")
     rng = random.Random(seed)
     take_path = tmp_path / "killed.take.jsonl"
-    cmd = [sys.executable, "-m", "puppet.cli.live", "live", "--device", f"replay:{WAVE_LOG}?speed=1",
+    cmd = [sys.executable, "-m", "puppet", "live", "--device", f"replay:{WAVE_LOG}?speed=1",
            "--headless", "--record", str(take_path), "--status-interval", "0.02"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=_env(tmp_path), stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
