@@ -167,9 +167,30 @@ def _write_gif(tmp: Path, images, fps: float) -> None:
 
     # GIF delays are whole centiseconds; browsers treat delays under 2 cs as 10 cs.
     delay_ms = int(round(100.0 / fps)) * 10
-    frames = [Image.fromarray(im).quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-              for im in images]
-    if not frames:
+    rgb = list(images)
+    if not rgb:
         raise PuppetError(f"{tmp}: no frames to write")
+    # One palette for the whole GIF (from a strip of frames across the take): the
+    # unchanged background then has identical pixels in every frame, and Pillow
+    # stores only the changed rectangle of each frame (several times smaller).
+    pick = np.linspace(0, len(rgb) - 1, min(len(rgb), 8)).round().astype(int)
+    # Small but important colours (the handle, the key balls) get palette entries too.
+    swatches = _swatches(rgb[0].shape[1])
+    strip = Image.fromarray(np.concatenate([rgb[i] for i in pick] + [swatches], axis=0))
+    palette = strip.quantize(colors=255, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    frames = [Image.fromarray(im).quantize(palette=palette, dither=Image.Dither.NONE) for im in rgb]
     frames[0].save(tmp, format="GIF", save_all=True, append_images=frames[1:], duration=delay_ms, loop=0,
                    optimize=False, disposal=1)
+
+
+def _swatches(width: int) -> np.ndarray:
+    """Bands (k, width, 3) uint8 of the handle's and keys' colours from dark to light."""
+    from ..viewer.scene import HANDLE_COLOR, KEY_COLOR, KEY_DIM_COLOR
+
+    bands = []
+    for colour in (HANDLE_COLOR, KEY_COLOR, KEY_DIM_COLOR):
+        # Shading ramps, in display (sRGB-ish) values as they come out of the renderer.
+        ramp = np.linspace(0.3, 1.0, width)[:, None] * np.asarray(colour)[None, :]
+        row = (np.clip(ramp, 0, 1) ** (1 / 2.2) * 255).astype(np.uint8)
+        bands.append(np.repeat(row[None], 24, axis=0))
+    return np.concatenate(bands, axis=0)
