@@ -2,9 +2,9 @@
 
 - :func:`build_device_pipeline` is the one function that builds what runs on an OAK:
   the two mono cameras (CAM_B left, CAM_C right) at 640 × 400 into ``StereoDepth``
-  (no neural network, nothing downloaded), depth in millimetres aligned to the
-  rectified left camera, thresholded to the working volume on the camera, and a host
-  queue of the depth frames.
+  (no neural network, nothing downloaded): a preset, then the hand-tracking settings
+  over it — millimetres, aligned to the rectified left camera, thresholded to the
+  working volume on the camera — and a host queue of the depth frames.
 - :class:`OakSource` is the live frame source of :class:`~.transport.DepthcamTransport`:
   it probes with ``dai.Device.getAllAvailableDevices()`` before connecting (a
   connection attempt without a camera blocks for ~11 s), starts the pipeline and
@@ -109,8 +109,8 @@ def build_device_pipeline(pipeline, settings: HandSettings | None = None, fps: f
     stereo.setLeftRightCheck(True)
     stereo.setSubpixel(True)
     stereo.setExtendedDisparity(bool(extended))
-    stereo.setDepthAlign(dai.CameraBoardSocket.CAM_B)
-    stereo.setOutputSize(*size)
+    # depth in the rectified left camera's pixels: the frames' intrinsics are that camera's
+    stereo.setDepthAlign(dai.StereoDepthConfig.AlgorithmControl.DepthAlign.RECTIFIED_LEFT)
     configure_stereo(stereo.initialConfig, settings, extended)
     return stereo.depth.createOutputQueue(maxSize=4, blocking=False)
 
