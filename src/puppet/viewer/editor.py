@@ -539,14 +539,18 @@ class Editor:
         self.status = f"IK on {effector} ({len(self.rig.ik.chain)} joints)" if effector else "IK off"
 
     # -- mouse drags ------------------------------------------------------------------
-    def hover(self, x: float, y: float, camera, size) -> picking.Hit | None:
-        """Highlight the part under the cursor; returns what is there."""
+    def hover(self, x: float, y: float, camera, size, scene: Scene | None = None) -> picking.Hit | None:
+        """Highlight the part under the cursor; returns what is there.
+
+        ``scene`` is what is on screen (default: the current state's scene).
+        """
         o, d = camera.ray(x, y, size)
-        hit = picking.pick(self.scene(), o, d)
+        hit = picking.pick(scene or self.scene(), o, d)
         self.hover_joint = hit.index if hit is not None and hit.kind == "part" else None
         return hit
 
-    def begin_drag(self, x, y, camera, size, shift: bool = False, ctrl: bool = False) -> picking.Hit | None:
+    def begin_drag(self, x, y, camera, size, shift: bool = False, ctrl: bool = False,
+                   scene: Scene | None = None) -> picking.Hit | None:
         """Start a left-button drag at pixel (x, y); None when nothing was hit.
 
         Handle: moves in the screen-parallel plane. Shadow: in the ground-parallel
@@ -555,7 +559,7 @@ class Editor:
         the part's axis; ``shift``: move the root in the screen plane).
         """
         o, d = camera.ray(x, y, size)
-        scene = self.scene()
+        scene = scene or self.scene()
         hit = picking.pick(scene, o, d)
         cam = camera.copy()
         drag = _Drag(kind="none", hit=hit, camera=cam, size=tuple(size), start_xy=(x, y))

@@ -293,7 +293,8 @@ class ViewerWindow:
             shift, ctrl = bool(mods & glfw.MOD_SHIFT), bool(mods & glfw.MOD_CONTROL)
             mode = None
             if button == glfw.MOUSE_BUTTON_LEFT:
-                hit = self.editor.begin_drag(x, y, self.camera, self.view_size, shift=shift, ctrl=ctrl)
+                hit = self.editor.begin_drag(x, y, self.camera, self.view_size, shift=shift, ctrl=ctrl,
+                                             scene=self._pickable_scene())
                 mode = "edit" if hit is not None else "orbit"
             elif button == glfw.MOUSE_BUTTON_RIGHT:
                 mode = "pan" if shift else "orbit"
@@ -320,7 +321,7 @@ class ViewerWindow:
         elif mode == "pan":
             self.camera.pan(x - lx, y - ly, self.view_size)
         elif not self._gui_wants_mouse() and x >= 0:
-            self.editor.hover(x, y, self.camera, self.view_size)
+            self.editor.hover(x, y, self.camera, self.view_size, scene=self._pickable_scene())
 
     def on_scroll(self, window, dx, dy) -> None:
         if self.panel is not None:
@@ -490,7 +491,9 @@ class ViewerWindow:
         vx, vy, vw, vh = self.view_rect
         draw_fb = self._multisampled((fw, fh)) if self.samples > 1 else fb
         draw_fb.use()
-        self.renderer.draw(self.editor.scene(), self.camera, (round(vw * sx), round(vh * sy)),
+        scene = self.editor.scene()
+        self._scene = (self._state_key(), scene)
+        self.renderer.draw(scene, self.camera, (round(vw * sx), round(vh * sy)),
                            offset=(round(vx * sx), round((wh - vy - vh) * sy)))
         if draw_fb is not fb:
             self.ctx.copy_framebuffer(fb, draw_fb)
@@ -500,6 +503,19 @@ class ViewerWindow:
         if target is None:
             glfw.swap_buffers(self.window)
         self.frame_time = glfw.get_time() - now
+
+    def _state_key(self) -> tuple:
+        # Poses are replaced, never changed in place, so identity tells a new pose.
+        ed = self.editor
+        return (ed.rig, ed.rig.revision, ed.handle.tobytes(), ed.pose)
+
+    def _pickable_scene(self):
+        """The scene last drawn, if the editor has not changed since (what the user sees)."""
+        cached = getattr(self, "_scene", None)
+        if cached is not None and all(a is b or (type(a) in (int, bytes) and a == b)
+                                      for a, b in zip(cached[0], self._state_key())):
+            return cached[1]
+        return None
 
     def _title(self) -> str:
         ed = self.editor
