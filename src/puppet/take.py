@@ -585,7 +585,7 @@ class Take:
         rig = self._embedded_rig()
         for i, e in enumerate(self.events):
             if e.kind in RIG_EVENTS:
-                self._apply(rig, e, i)
+                rig = self._apply(rig, e, i)
         return rig
 
     def gaps(self) -> list[tuple[float, float]]:
@@ -716,7 +716,7 @@ class Take:
                     segments.append((cur, start, b))
                     cur = _copy_rig(cur)
                     start = b
-                self._apply(cur, e, i)
+                cur = self._apply(cur, e, i)
             segments.append((cur, start, n))
 
         root = np.empty((n, 3))
@@ -744,14 +744,19 @@ class Take:
             rotations[:, 0] = ry @ rotations[:, 0]
         return Pose(root, rotations)
 
-    def _apply(self, rig, e: Event, i: int) -> None:
-        """Apply one rig-changing event; errors name the event's position in the take."""
+    def _apply(self, rig, e: Event, i: int):
+        """Apply one rig-changing event (returns the rig); errors name the event's position in the take."""
         where = f"events[{i}] ({e.kind} at t={e.t:g})"
         d = e.data
         try:
             if e.kind == "key_set":
                 pose = pose_from_json(d.get("pose"), len(rig.skeleton), self.source, f"{where}.pose")
-                rig.set_key(np.asarray(d["position"], dtype=np.float64), pose)
+                j = rig.set_key(np.asarray(d["position"], dtype=np.float64), pose)
+                want = d.get("index")
+                if isinstance(want, int) and not isinstance(want, bool) and 0 <= want < len(rig) and want != j:
+                    # The key went to another place in the performer's key list (e.g. it
+                    # replaced one there): keep the same order, so later events' indices match.
+                    rig = _reordered(rig, j, want)
             elif e.kind == "key_removed":
                 rig.remove_key(int(d["index"]))
             elif e.kind == "key_moved":
@@ -766,6 +771,17 @@ class Take:
             raise FileFormatError(self.source, str(err), where) from None
         except (KeyError, IndexError, TypeError, ValueError) as err:
             raise FileFormatError(self.source, f"cannot apply this event: {err}", where) from None
+        return rig
+
+
+def _reordered(rig, src: int, dst: int):
+    """A copy of ``rig`` with key ``src`` moved to index ``dst``."""
+    from .rig import Rig
+
+    data = rig.to_dict()
+    keys = data["keys"]
+    keys.insert(dst, keys.pop(src))
+    return Rig.from_dict(data, "<rig>")
 
 
 def _copy_rig(rig):

@@ -154,3 +154,29 @@ def test_export_of_poses_made_elsewhere(tmp_path, take, rig):
     np.testing.assert_allclose(values[:, 2], 0.01 * np.arange(n), atol=1e-6)
     with pytest.raises(ValueError, match="one per frame at 30 fps"):
         export(take, tmp_path / "bad.bvh", poses=poses[:3])
+
+
+def test_key_set_keeps_the_performers_key_order(tmp_path, rig, helpers):
+    """A key replaced in the middle of the list (recorded as removed + set at its index)
+    stays at that index, so a later event naming that index hits the same key."""
+    sk = rig.skeleton
+    pos1 = rig.keys[1].position.copy()
+    new_pose = helpers.key_pose(sk, 0.9, -0.9)
+    path = tmp_path / "order.take.jsonl"
+    with TakeWriter(path, rig) as w:
+        w.add_sample(0.0, [0.2, 1.0, 0.1])
+        w.add_event(0.1, "key_removed", index=1)
+        w.key_set(0.1, 1, pos1, new_pose)
+        w.add_sample(0.2, [0.2, 1.0, 0.1])
+        w.add_event(0.3, "key_moved", index=1, position=[1.0, 1.2, 0.0])
+        w.add_sample(0.4, [0.2, 1.0, 0.1])
+    take = Take.load(path)
+    final = take.final_rig()
+    assert len(final) == len(rig)
+    np.testing.assert_allclose(final.keys[1].position, [1.0, 1.2, 0.0])
+    assert final.keys[1].pose.allclose(new_pose)
+    np.testing.assert_allclose(final.keys[4].position, rig.keys[4].position)
+    expect = rig.copy()
+    expect.set_key_pose(1, new_pose)
+    expect.move_key(1, [1.0, 1.2, 0.0])
+    np.testing.assert_allclose(take.poses().rotations[2], expect.pose_at(take.handles[2]).rotations, atol=1e-12)
