@@ -35,8 +35,8 @@ METHOD_PAPER = 0
 METHOD_POLAR = 1
 METHOD_NONE = 2
 
-_jit = nb.njit(cache=True, fastmath=False, nogil=True)
-_pjit = nb.njit(cache=True, fastmath=False, nogil=True, parallel=True)
+_jit = nb.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+_pjit = nb.njit(cache=True, fastmath=False, nogil=True, parallel=True, error_model="numpy")
 
 
 @_jit
@@ -229,13 +229,32 @@ def _fk_into(root, rot, parents, offsets, world):
 
 
 @_pjit
-def forward_kinematics(root, rot, parents, offsets):
-    """World transforms (N, m, 4, 4) of N poses (root (N, 3), rot (N, m, 3, 3))."""
+def _forward_kinematics_parallel(root, rot, parents, offsets):
     n = rot.shape[0]
     world = np.empty((n, rot.shape[1], 4, 4))
     for i in nb.prange(n):
         _fk_into(root[i], rot[i], parents, offsets, world[i])
     return world
+
+
+@_jit
+def _forward_kinematics_serial(root, rot, parents, offsets):
+    n = rot.shape[0]
+    world = np.empty((n, rot.shape[1], 4, 4))
+    for i in range(n):
+        _fk_into(root[i], rot[i], parents, offsets, world[i])
+    return world
+
+
+#: Below this many poses, waking the thread pool costs more than it saves.
+PARALLEL_FROM = 64
+
+
+def forward_kinematics(root, rot, parents, offsets):
+    """World transforms (N, m, 4, 4) of N poses (root (N, 3), rot (N, m, 3, 3))."""
+    if rot.shape[0] < PARALLEL_FROM:
+        return _forward_kinematics_serial(root, rot, parents, offsets)
+    return _forward_kinematics_parallel(root, rot, parents, offsets)
 
 
 @_jit
