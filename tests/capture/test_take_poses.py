@@ -180,3 +180,29 @@ def test_key_set_keeps_the_performers_key_order(tmp_path, rig, helpers):
     expect.set_key_pose(1, new_pose)
     expect.move_key(1, [1.0, 1.2, 0.0])
     np.testing.assert_allclose(take.poses().rotations[2], expect.pose_at(take.handles[2]).rotations, atol=1e-12)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    dts=st.lists(st.floats(0.001, 0.2), min_size=2, max_size=30),
+    seed=st.integers(0, 2**31 - 1),
+    fps=st.sampled_from([12.0, 24.0, 30.0, 60.0, 120.0]),
+)
+def test_resampling_stays_between_neighbouring_samples(dts, seed, fps):
+    rng = np.random.default_rng(seed)
+    t = np.concatenate([[0.0], np.cumsum(dts)])
+    h = rng.uniform(-1, 1, (len(t), 3))
+    take = Take.from_arrays({"format": "puppet-rig", "version": 1}, t, h)
+    # At the sample times, the samples themselves.
+    got, _ = take.sample_at(t)
+    np.testing.assert_allclose(got, h, atol=1e-12)
+    times, frames = take.resample(fps)
+    assert times[0] == t[0] and times[-1] <= t[-1] + 1e-9 and t[-1] - times[-1] < 1 / fps
+    j = np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 2)
+    lo = np.minimum(h[j], h[j + 1]) - 1e-12
+    hi = np.maximum(h[j], h[j + 1]) + 1e-12
+    assert np.all((frames >= lo) & (frames <= hi))
