@@ -37,6 +37,9 @@ def test_window_records_a_take_with_keys_set_in_the_gui(tmp_path, live_display):
         for _ in range(20):
             window.frame(1 / 60)
             time.sleep(0.01)
+        # The window shows the session's handle (stop the reader thread so it holds still).
+        session.stop_thread()
+        window.frame(1 / 60)
         np.testing.assert_allclose(editor.handle, session.handle)
         image = window.capture()
         window.do("record")  # stop: the take is saved and loaded for playback
