@@ -11,6 +11,8 @@ vector *last to first* in the product, i.e. ``order="ZXY"`` means
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import _kernels
@@ -109,16 +111,34 @@ def from_axis_angle(axis, angle) -> np.ndarray:
     )
 
 
+def _principal(axis: int, angle) -> np.ndarray:
+    # Scalar angles (the common case: a key pose, a walk heading per frame) skip the
+    # ~20 array operations of from_axis_angle.
+    if isinstance(angle, (int, float, np.floating, np.integer)):
+        c, s = math.cos(angle), math.sin(angle)
+        i, j = [(1, 2), (2, 0), (0, 1)][axis]
+        out = np.eye(3)
+        out[i, i] = c
+        out[i, j] = -s
+        out[j, i] = s
+        out[j, j] = c
+        return out
+    return from_axis_angle(np.eye(3)[axis], angle)
+
+
 def rot_x(angle) -> np.ndarray:
-    return from_axis_angle([1.0, 0.0, 0.0], angle)
+    """Rotation(s) by ``angle`` radians about +X, shape (..., 3, 3)."""
+    return _principal(0, angle)
 
 
 def rot_y(angle) -> np.ndarray:
-    return from_axis_angle([0.0, 1.0, 0.0], angle)
+    """Rotation(s) by ``angle`` radians about +Y, shape (..., 3, 3)."""
+    return _principal(1, angle)
 
 
 def rot_z(angle) -> np.ndarray:
-    return from_axis_angle([0.0, 0.0, 1.0], angle)
+    """Rotation(s) by ``angle`` radians about +Z, shape (..., 3, 3)."""
+    return _principal(2, angle)
 
 
 def angle_of(mats) -> np.ndarray:
