@@ -81,6 +81,12 @@ def test_export(run, recorded, tmp_path, suffix):
     assert out_path.stat().st_size > 1000
 
 
+def test_export_several_formats_at_once(run, recorded, tmp_path):
+    code, out, err = run("export", recorded, "-o", tmp_path / "a.bvh", "-o", tmp_path / "a.glb", "--fps", 60)
+    assert code == 0, err
+    assert out.count("wrote") == 2 and (tmp_path / "a.bvh").exists() and (tmp_path / "a.glb").exists()
+
+
 def test_export_with_an_edited_rig_file(run, recorded, tmp_path, helpers):
     rig = Take.load(recorded).rig
     rig.set_key(rig.keys[1].position, helpers.key_pose(rig.skeleton, -2.0, 1.4))
@@ -104,6 +110,8 @@ def test_export_errors_are_one_line(run, recorded, tmp_path, rig):
     assert code == 2 and "the take has no samples" in err
     code, _, err = run("export", recorded, "--out", tmp_path / "s.bvh", "--size", "640x360")
     assert code == 2 and "--size and --poster are for .mp4/.gif" in err
+    code, _, err = run("export", recorded, "--out", tmp_path / "ok.bvh", "--out", tmp_path / "x.obj")
+    assert code == 2 and "x.obj" in err and not (tmp_path / "ok.bvh").exists()
     code, _, err = run("export", tmp_path / "missing.take.jsonl", "--out", tmp_path / "m.bvh")
     assert code == 2 and "no such take file" in err
     code, _, err = run("export", recorded, "--out", tmp_path / "r.bvh", "--rig", "no-such-rig")

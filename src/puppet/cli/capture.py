@@ -80,7 +80,8 @@ def add_export(sub) -> None:
                      "shows the edited keys without performing again."),
     )
     p.add_argument("take", metavar="TAKE", help="a take file (.take.jsonl)")
-    p.add_argument("--out", "-o", required=True, metavar="FILE", help=f"output file; its suffix picks the format")
+    p.add_argument("--out", "-o", required=True, action="append", metavar="FILE",
+                   help="output file; its suffix picks the format (repeat for several formats at once)")
     p.add_argument("--fps", type=_positive_fps, default=30.0, help="frames per second of the output (default 30)")
     p.add_argument("--rig", metavar="RIG",
                    help="evaluate with this rig (file or built-in name) instead of the one recorded in the take")
@@ -96,23 +97,24 @@ def cmd_export(args) -> int:
     from ..errors import PuppetError
     from ..export import export, writer_for
 
-    out = Path(args.out)
-    kind = writer_for(out)  # an unknown suffix fails before the take is read
+    outs = [Path(o) for o in args.out]
+    kinds = [writer_for(o) for o in outs]  # an unknown suffix fails before the take is read
     options = {}
     if args.size is not None or args.poster is not None:
-        if kind != "video":
-            raise PuppetError(f"--size and --poster are for .mp4/.gif exports, not {out.suffix}")
+        if "video" not in kinds:
+            raise PuppetError("--size and --poster are for .mp4/.gif exports")
         if args.size is not None:
             options["width"], options["height"] = args.size
         if args.poster is not None:
             options["poster"] = args.poster
     take = _load_take(args.take)
     rig = _load_rig(args.rig)
-    with _progress(f"export {out.name}", args) as progress:
-        export(take, out, fps=args.fps, rig=rig, progress=progress, **options)
-    frames = len(take.frame_times(args.fps))
-    print(f"wrote {out} ({frames} frames at {args.fps:g} fps, {take.duration:.2f} s"
-          f"{', rig ' + args.rig if args.rig else ''})")
+    frames = len(take.frame_times(args.fps)) if len(take) else 0
+    for out, kind in zip(outs, kinds):
+        with _progress(f"export {out.name}", args) as progress:
+            export(take, out, fps=args.fps, rig=rig, progress=progress, **(options if kind == "video" else {}))
+        print(f"wrote {out} ({frames} frames at {args.fps:g} fps, {take.duration:.2f} s"
+              f"{', rig ' + args.rig if args.rig else ''})")
     if options.get("poster"):
         print(f"wrote {options['poster']} (poster frame)")
     return 0
