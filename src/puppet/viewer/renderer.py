@@ -151,7 +151,11 @@ class Renderer:
             self.lines_prog, [(self._lines_vbo, "3f 3f", "in_position", "in_color")]
         )
 
+        # Everything created above lives as long as the renderer; per-character
+        # objects are replaced when another skeleton is drawn.
+        self._static = [v for v in vars(self).values() if hasattr(v, "release") and v is not ctx]
         self._skeleton = None
+        self._skeleton_objs: list = []
         self._joint_tex = None
         self.parts_vao = self.parts_shadow_vao = None
 
@@ -170,9 +174,7 @@ class Renderer:
         """Upload the merged part mesh once per character."""
         if skeleton is self._skeleton:
             return
-        for obj in (self.parts_vao, self.parts_shadow_vao, self._joint_tex):
-            if obj is not None:
-                obj.release()
+        self._release_skeleton()
         sm = meshes.skeleton_mesh(skeleton)
         ctx = self.ctx
         if sm.mesh.triangles:
@@ -185,11 +187,18 @@ class Renderer:
                     (jbo, "1i", "in_joint"),
                 ]
                 setattr(self, attr, ctx.vertex_array(prog, layout, ibo))
-        else:
-            self.parts_vao = self.parts_shadow_vao = None
+            self._skeleton_objs += [self.parts_vao, self.parts_shadow_vao, vbo, jbo, ibo]
         self._joint_tex = ctx.texture((5, len(skeleton)), 4, dtype="f4")
         self._joint_tex.filter = (self._mgl.NEAREST, self._mgl.NEAREST)
+        self._skeleton_objs.append(self._joint_tex)
         self._skeleton = skeleton
+
+    def _release_skeleton(self) -> None:
+        for obj in self._skeleton_objs:
+            obj.release()
+        self._skeleton_objs = []
+        self._skeleton = self._joint_tex = None
+        self.parts_vao = self.parts_shadow_vao = None
 
     @staticmethod
     def _write_instances(buffer, centers, radii, colors) -> None:
@@ -332,10 +341,11 @@ class Renderer:
         self._joint_tex.write(texels.tobytes())
 
     def release(self) -> None:
-        self._skeleton = None
-        for obj in (self.parts_vao, self.parts_shadow_vao, self._joint_tex):
-            if obj is not None:
-                obj.release()
+        """Free every GL object this renderer made (the context stays)."""
+        self._release_skeleton()
+        for obj in self._static:
+            obj.release()
+        self._static = []
 
 
 class OffscreenRenderer:
@@ -358,6 +368,7 @@ class OffscreenRenderer:
     def __init__(self, size: tuple[int, int] = (1280, 720), samples: int = 4, ctx=None):
         import moderngl
 
+        self._own_ctx = ctx is None
         if ctx is None:
             try:
                 ctx = moderngl.create_standalone_context(backend="egl", require=REQUIRED_GL)
@@ -433,6 +444,9 @@ class OffscreenRenderer:
             obj.release()
         self._objs = []
         self._fbo_size = None
+        if self._own_ctx:
+            self.ctx.release()
+            self._own_ctx = False
 
 
 def save_png(image: np.ndarray, path) -> Path:
