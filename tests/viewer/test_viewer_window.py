@@ -170,18 +170,23 @@ def test_real_x_events_from_xdotool_drag_the_handle(make_window, xdotool):
         win.frame(1 / 60)
     sx, sy = (int(round(v)) for v in to_window(win, win.camera.project(h0, win.view_size)))
 
-    def xdo(*args):
+    def xdo(done, *args):
+        """Send X events, then pump glfw until the window has seen them (no fixed sleeps)."""
         subprocess.run([xdotool, *args], check=True, timeout=10)
-        deadline = time.monotonic() + 2.0
-        while time.monotonic() < deadline:  # let the X events arrive
-            glfw.poll_events()
-            time.sleep(0.02)
+        deadline = time.monotonic() + 5.0
+        while not done() and time.monotonic() < deadline:
+            glfw.wait_events_timeout(0.02)
+        assert done(), f"the window never saw xdotool {' '.join(args)}"
 
-    xdo("mousemove", "--window", xid, str(sx), str(sy))
-    xdo("mousedown", "1")
+    def at(x, y):
+        return lambda: np.allclose(win._cursor, (x, y), atol=1.0)
+
+    xdo(at(sx, sy), "mousemove", "--window", xid, str(sx), str(sy))
+    xdo(lambda: win.dragging_kind == "handle", "mousedown", "1")
     for k in range(1, 6):
-        xdo("mousemove", "--window", xid, str(sx + 12 * k), str(sy - 6 * k))
-    xdo("mouseup", "1")
+        x, y = sx + 12 * k, sy - 6 * k
+        xdo(at(x, y), "mousemove", "--window", xid, str(x), str(y))
+    xdo(lambda: win.dragging_kind is None, "mouseup", "1")
     win.frame(1 / 60)
     moved = ed.handle - h0
     right, up, _ = win.camera.basis()
@@ -374,3 +379,18 @@ def test_edit_of_a_broken_rig_shows_the_engine_error_and_keeps_the_file(xdisplay
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "broken.json" in lines[0] and "keys[0]" in lines[0]
     assert bad.read_text() == text
+
+
+def test_dropping_a_rig_file_opens_it_after_asking(make_window, tmp_path):
+    win = make_window()
+    ed = win.editor
+    other = tmp_path / "other.json"
+    Rig(characters.load("lamp")).save(other)
+    win.on_drop(win.window, [str(other)])
+    assert ed.skeleton.name == "lamp" and ed.path == other
+    ed.set_key()
+    win.on_drop(win.window, [str(tmp_path / "other.json")])
+    win.frame(1 / 60)
+    assert len(ed.rig) == 1  # unsaved key: the prompt is up, nothing replaced yet
+    click(win, "Discard and open")
+    assert len(ed.rig) == 0 and not ed.dirty

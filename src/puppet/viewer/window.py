@@ -232,6 +232,12 @@ class ViewerWindow:
         glfw.set_window_close_callback(w, self.on_close)
         glfw.set_window_size_callback(w, self.on_resize)
         glfw.set_framebuffer_size_callback(w, self.on_framebuffer_resize)
+        glfw.set_drop_callback(w, self.on_drop)
+
+    @property
+    def dragging_kind(self) -> str | None:
+        """What the left mouse button is dragging now (see :attr:`Editor.dragging`), or None."""
+        return self.editor.dragging if self._mouse["mode"] == "edit" else None
 
     # -- geometry -----------------------------------------------------------------------
     @property
@@ -347,6 +353,13 @@ class ViewerWindow:
             if getattr(glfw, f"KEY_{s.key}") == key and s.ctrl == ctrl and s.shift == shift:
                 self.do(s.action)
                 return
+
+    def on_drop(self, window, paths) -> None:
+        """A rig file dropped on the window is opened (asking first about unsaved changes)."""
+        if not paths or self.panel is None:
+            return
+        self.panel.file_path = str(paths[0])
+        self.do("open")
 
     def on_close(self, window) -> None:
         """Closing with unsaved changes asks first (in the panel)."""
