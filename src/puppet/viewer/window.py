@@ -93,6 +93,7 @@ MOUSE_HELP: tuple[tuple[str, str], ...] = (
     ("Drag empty / right", "orbit the camera"),
     ("Middle / Shift+right", "pan"),
     ("Wheel", "zoom"),
+    ("Drop a file", "open that rig"),
 )
 
 
@@ -125,9 +126,17 @@ class ViewerWindow:
     gui : bool
         Draw the imgui panel (and route input to it first).
 
-    Call :meth:`run` for the main loop, or :meth:`frame` per frame when embedding
-    (the live-capture session sets ``editor.handle_source`` / ``editor.playback``
-    and calls :meth:`run` the same way).
+    Call :meth:`run` for the main loop, or :meth:`frame` per frame when embedding.
+
+    Examples
+    --------
+    A live session drives the handle from a device and records takes with its own
+    recorder (any object with ``poll()``, any :class:`~puppet.viewer.editor.Playback`):
+
+    >>> editor = Editor(rig)                          # doctest: +SKIP
+    >>> editor.handle_source = device                 # poll() -> (3,) metres or None
+    >>> editor.playback = take_recorder               # record/stop/play/pause/seek
+    >>> ViewerWindow(editor).run()                    # doctest: +SKIP
     """
 
     def __init__(self, editor: Editor, size=(1280, 720), samples: int | None = None, visible: bool = True,
