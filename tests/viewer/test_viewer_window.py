@@ -394,3 +394,14 @@ def test_dropping_a_rig_file_opens_it_after_asking(make_window, tmp_path):
     assert len(ed.rig) == 1  # unsaved key: the prompt is up, nothing replaced yet
     click(win, "Discard and open")
     assert len(ed.rig) == 0 and not ed.dirty
+
+
+def test_run_loop_ends_when_the_window_is_closed(make_window):
+    import glfw
+
+    win = make_window()
+    assert not win.animating
+    glfw.set_window_should_close(win.window, True)
+    assert win.run() == 0 and win.should_quit
+    win.editor.playback.record()
+    assert win.animating  # recording redraws every frame; idle waits for events

@@ -178,6 +178,7 @@ class ViewerWindow:
         self.camera = Camera()
         self.show_help = False
         self.should_quit = False
+        self._pending_frames = 3
         self._mouse: dict = {"button": None, "last": (0.0, 0.0), "mode": None}
         self._cursor = tuple(float(v) for v in glfw.get_cursor_pos(self.window))
         self._time = glfw.get_time()
@@ -261,9 +262,11 @@ class ViewerWindow:
     def on_resize(self, window, w, h) -> None:
         # Sizes are cached from these callbacks: asking X each time is a round trip
         # (milliseconds under load), and a frame needs them several times.
+        self._wake()
         self._size = (max(int(w), 1), max(int(h), 1))
 
     def on_framebuffer_resize(self, window, w, h) -> None:
+        self._wake()
         self._fb_size = (max(int(w), 1), max(int(h), 1))
 
     @property
@@ -296,6 +299,7 @@ class ViewerWindow:
         return self.panel is not None and self.panel.wants_keyboard()
 
     def on_mouse_button(self, window, button, action, mods) -> None:
+        self._wake()
         glfw = self.glfw
         if self.panel is not None:
             self.panel.impl.mouse_button_callback(window, button, action, mods)
@@ -322,6 +326,7 @@ class ViewerWindow:
             self._mouse.update(button=None, mode=None)
 
     def on_cursor_pos(self, window, x, y) -> None:
+        self._wake()
         self._cursor = (float(x), float(y))
         if self.panel is not None:
             self.panel.impl.io.add_mouse_pos_event(x, y)
@@ -339,6 +344,7 @@ class ViewerWindow:
             self.editor.hover(x, y, self.camera, self.view_size, scene=self._pickable_scene())
 
     def on_scroll(self, window, dx, dy) -> None:
+        self._wake()
         if self.panel is not None:
             self.panel.impl.scroll_callback(window, dx, dy)
             if self._gui_wants_mouse():
@@ -346,10 +352,12 @@ class ViewerWindow:
         self.camera.zoom(dy)
 
     def on_char(self, window, char) -> None:
+        self._wake()
         if self.panel is not None:
             self.panel.impl.char_callback(window, char)
 
     def on_key(self, window, key, scancode, action, mods) -> None:
+        self._wake()
         glfw = self.glfw
         if self.panel is not None:
             self.panel.impl.keyboard_callback(window, key, scancode, action, mods)
@@ -365,6 +373,7 @@ class ViewerWindow:
 
     def on_drop(self, window, paths) -> None:
         """A rig file dropped on the window is opened (asking first about unsaved changes)."""
+        self._wake()
         if not paths or self.panel is None:
             return
         self.panel.file_path = str(paths[0])
@@ -566,17 +575,38 @@ class ViewerWindow:
             fbo.release()
         return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1].copy()
 
+    def _wake(self) -> None:
+        # A few frames after any event: imgui settles hover and focus one frame late.
+        self._pending_frames = 3
+
+    @property
+    def animating(self) -> bool:
+        """Something moves without input: playback, recording or a handle source."""
+        ed = self.editor
+        return ed.handle_source is not None or ed.playback.state in ("playing", "recording")
+
     def run(self) -> int:
-        """The main loop; returns 0 when the window closed."""
+        """The main loop; returns 0 when the window closed.
+
+        While nothing moves it sleeps in ``glfw.wait_events`` instead of redrawing at
+        the display rate (a software renderer would otherwise keep a core busy).
+        """
         glfw = self.glfw
+        self._wake()
         while not self.should_quit:
-            glfw.poll_events()
+            if self.animating or self._pending_frames > 0:
+                glfw.poll_events()
+            else:
+                glfw.wait_events_timeout(0.5)
             if glfw.window_should_close(self.window):
                 self.on_close(self.window)
                 if not self.should_quit:
+                    self._wake()
                     continue
                 break
-            self.frame()
+            if self.animating or self._pending_frames > 0:
+                self._pending_frames = max(self._pending_frames - 1, 0)
+                self.frame()
         return 0
 
     def close(self) -> None:
