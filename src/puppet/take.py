@@ -702,6 +702,12 @@ class Take:
             bounds_of = lambda e: int(np.searchsorted(times, e.t, side="left"))  # noqa: E731
 
         n = len(times)
+        walk_meta = (self.header.get("meta") or {}).get("walk")
+        if walk_meta is not None:
+            root, rotations = self._walk_poses(rig, walk_meta, handles, bounds_of, n)
+            if progress is not None:
+                progress(n, n)
+            return self._placed(root, rotations, roots)
         if rig is not None:
             segments = [(rig, 0, n)]
         else:
@@ -735,6 +741,36 @@ class Take:
                     progress(done, n)
         if rotations is None:  # every segment empty: n == 0 handled above, so unreachable
             raise PuppetError(f"{self.source}: no frames to evaluate")
+        return self._placed(root, rotations, roots)
+
+    def _walk_poses(self, rig, walk_meta: dict, handles, bounds_of, n: int):
+        """Local poses of a walk take: each frame uses the key set of the foot then in stance.
+
+        A ``stance`` event (written by :func:`puppet.walk.walk_take`) hands the planted
+        handle to the other foot; ``mirror`` says the mirrored key set drives what follows.
+        """
+        from .walk import walking_rigs
+
+        base = rig if rig is not None else self._embedded_rig()
+        rigs = walking_rigs(base, tuple(walk_meta.get("feet", ("l_ankle", "r_ankle"))))
+        side = np.zeros(n, dtype=np.int64)
+        for e in self.events:
+            if e.kind == "stance":
+                side[min(max(bounds_of(e), 0), n):] = 1 if e.data.get("mirror") else 0
+        m = len(base.skeleton)
+        root = np.empty((n, 3))
+        rotations = np.empty((n, m, 3, 3))
+        for s in (0, 1):
+            idx = np.flatnonzero(side == s)
+            if len(idx):
+                pose = rigs[s].poses_at(handles[idx])
+                root[idx] = pose.root
+                rotations[idx] = pose.rotations
+        return root, rotations
+
+    @staticmethod
+    def _placed(root, rotations, roots) -> Pose:
+        """Place character-frame poses on the ground by the take's root motion [x, z, heading]."""
         if roots is not None:
             from .rotation import rot_y
 
