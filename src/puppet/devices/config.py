@@ -51,7 +51,15 @@ DEFAULTS: dict = {
         "controls": {},  # named rates, e.g. orbit = "rz"
     },
     "tracker": copy.deepcopy(_ABSOLUTE),
-    "depthcam": copy.deepcopy(_ABSOLUTE),
+    "depthcam": {
+        **copy.deepcopy(_ABSOLUTE),
+        # A camera facing the performer: camera +Y is down and +Z points at the performer,
+        # so flip both; a hand 0.7 m from the camera lands 0.4 m in front of the character.
+        "calibration": {"scale": 1.0, "rotation": [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]],
+                        "offset": [0.0, 1.0, 1.1]},
+        # Hand blobs are noisier than trackers but move fast: beta 0.007 lagged ~8 cm at 0.5 m/s.
+        "filter": {"enabled": True, "min_cutoff": 1.0, "beta": 1.0, "d_cutoff": 1.0},
+    },
 }
 
 _NUMBER = (int, float)
