@@ -125,7 +125,7 @@ def write_screenshot(path: Path | None = None) -> Path:
     ed.selected_key = 0
     win = ViewerWindow(ed, size=(1280, 720), samples=4, visible=False)
     try:
-        for _ in range(3):
+        for _ in range(12):  # steady state: shaders compiled, panel laid out, frame time settled
             win.frame(1 / 60)
         return save_png(win.capture(), path)
     finally:

@@ -533,7 +533,9 @@ class ViewerWindow:
             self.panel.draw()
         if target is None:
             glfw.swap_buffers(self.window)
-        self.frame_time = glfw.get_time() - now
+        spent = glfw.get_time() - now
+        # Smoothed, so the panel's number is readable (and not one slow first frame).
+        self.frame_time = spent if self.frame_time == 0 else 0.8 * self.frame_time + 0.2 * spent
 
     def _state_key(self) -> tuple:
         # Poses are replaced, never changed in place, so identity tells a new pose.
