@@ -22,6 +22,7 @@ depth logs) works without it.
 from __future__ import annotations
 
 import datetime
+import os
 import queue
 
 import numpy as np
@@ -35,6 +36,9 @@ DEFAULT_FPS = 60.0
 
 def require_depthai():
     """The depthai module, or a one-line :class:`DeviceError` saying how to install it."""
+    # depthai logs a container USB warning on import even when merely probing; puppet
+    # reports camera state itself, so keep depthai to errors unless the user chose a level.
+    os.environ.setdefault("DEPTHAI_LEVEL", "error")
     try:
         import depthai as dai
     except ImportError:
