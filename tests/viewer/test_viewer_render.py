@@ -185,3 +185,15 @@ def test_render_benchmark_section_reports_frame_times():
     assert all(len(row) == 3 for row in res["rows"])
     for field in ("scene_us", "draw_nomsaa_ms", "draw_msaa4_ms", "frame_readback_nomsaa_ms", "frame_readback_msaa4_ms"):
         assert res["json"][field] > 0
+
+
+def test_frames_of_a_handle_path_match_single_renders(flat):
+    rig = rigs.load("wave")
+    path = np.array([rig.keys[0].position, rig.keys[2].position, [0.1, 1.2, 0.5]])
+    cam = Camera().frame_all(build_scene(rig, path[0]).bounds_points(), aspect=4 / 3)
+    frames = list(flat.frames(rig, path, camera=cam, size=(160, 120)))
+    assert len(frames) == 3 and frames[0].shape == (120, 160, 3)
+    for h, frame in zip(path, frames):
+        single = flat.render(rig, h, camera=cam, size=(160, 120))
+        assert np.abs(frame.astype(int) - single).max() <= 1  # batched poses = one-by-one poses
+    assert not np.array_equal(frames[0], frames[1])

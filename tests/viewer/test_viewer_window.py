@@ -405,3 +405,46 @@ def test_run_loop_ends_when_the_window_is_closed(make_window):
     assert win.run() == 0 and win.should_quit
     win.editor.playback.record()
     assert win.animating  # recording redraws every frame; idle waits for events
+
+
+def test_resizing_the_window_resizes_the_view(make_window):
+    import glfw
+
+    win = make_window()
+    glfw.set_window_size(win.window, 700, 480)
+    deadline = time.monotonic() + 5
+    while win.size != (700, 480) and time.monotonic() < deadline:
+        glfw.wait_events_timeout(0.02)
+    assert win.size == (700, 480)
+    win.frame(1 / 60)
+    image = win.capture()
+    assert image.shape == (480, 700, 3)
+    x0, _, w, h = win.view_rect
+    assert (w, h) == (700 - x0, 480)
+    hx, hy = (int(round(v)) for v in to_window(win, win.camera.project(win.editor.handle, win.view_size)))
+    if 0 <= hx < 700 and 0 <= hy < 480:
+        r, g, b = image[hy, hx].astype(int)
+        assert r > g + 50  # the handle is still where the camera puts it
+
+
+def test_typing_in_the_file_field_does_not_trigger_shortcuts(make_window):
+    import glfw
+
+    win = make_window()
+    n = len(win.editor.rig)
+    io = win.panel.impl.io
+    win.frame(1 / 60)
+    x0, y0, x1, y1 = win.panel.rects["Open"]
+    io.add_mouse_pos_event(x0 + 5, y0 - 12)  # the file field sits just above the buttons
+    win.frame(1 / 60)
+    io.add_mouse_button_event(0, True)
+    win.frame(1 / 60)
+    io.add_mouse_button_event(0, False)
+    win.frame(1 / 60)
+    assert win.panel.wants_keyboard()
+    win.on_key(win.window, glfw.KEY_S, 0, glfw.PRESS, 0)
+    win.on_char(win.window, ord("s"))
+    win.on_key(win.window, glfw.KEY_S, 0, glfw.RELEASE, 0)
+    win.frame(1 / 60)
+    assert len(win.editor.rig) == n  # no key set
+    assert win.panel.file_path.endswith("s")  # the letter went into the field

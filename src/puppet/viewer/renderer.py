@@ -438,6 +438,18 @@ class OffscreenRenderer:
         scene = build_scene(rig, handle, pose, **scene_options)
         return self.render_scene(scene, camera, size)
 
+    def frames(self, rig, handles, camera: Camera | None = None, size=None, **scene_options):
+        """Render the handle path ``handles`` (N, 3) frame by frame (for video export).
+
+        The poses of all N handle positions are evaluated in one batched call; yields
+        ``(H, W, 3) uint8`` arrays, one per handle position.
+        """
+        handles = np.asarray(handles, dtype=np.float64).reshape(-1, 3)
+        poses = rig.poses_at(handles) if len(rig) and len(handles) else None
+        for i, h in enumerate(handles):
+            yield self.render(rig, h, pose=None if poses is None else poses[i], camera=camera, size=size,
+                              **scene_options)
+
     def release(self) -> None:
         self.renderer.release()
         for obj in getattr(self, "_objs", ()):
