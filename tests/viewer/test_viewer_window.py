@@ -448,3 +448,23 @@ def test_typing_in_the_file_field_does_not_trigger_shortcuts(make_window):
     win.frame(1 / 60)
     assert len(win.editor.rig) == n  # no key set
     assert win.panel.file_path.endswith("s")  # the letter went into the field
+
+
+def test_window_title_names_the_rig_and_marks_unsaved_changes(make_window, xdisplay):
+    import glfw
+
+    from puppet.viewer.window import ViewerWindow
+
+    win = make_window()
+    assert win._shown_title == "puppet — wave"
+    win.editor.set_key()
+    win.frame(1 / 60)
+    assert win._shown_title == "puppet — wave *"
+    if hasattr(glfw, "get_window_title"):
+        assert glfw.get_window_title(win.window) == "puppet — wave *"
+    fixed = ViewerWindow(Editor(rigs.load("wave")), size=(320, 240), samples=0, visible=False, title="live: spacemouse")
+    try:
+        fixed.frame(1 / 60)
+        assert fixed._shown_title == "live: spacemouse"
+    finally:
+        fixed.close()

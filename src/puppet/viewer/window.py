@@ -125,6 +125,9 @@ class ViewerWindow:
         False for tests (the window exists but is not shown).
     gui : bool
         Draw the imgui panel (and route input to it first).
+    title : str, optional
+        A fixed window title (a `` *`` is added while there are unsaved changes);
+        default "puppet — <rig file or name>".
 
     Call :meth:`run` for the main loop, or :meth:`frame` per frame when embedding.
 
@@ -140,7 +143,7 @@ class ViewerWindow:
     """
 
     def __init__(self, editor: Editor, size=(1280, 720), samples: int | None = None, visible: bool = True,
-                 gui: bool = True, title: str = "puppet"):
+                 gui: bool = True, title: str | None = None):
         import glfw
         import moderngl
 
@@ -159,8 +162,9 @@ class ViewerWindow:
                 f"{f' ({desc.decode() if isinstance(desc, bytes) else desc})' if desc else ''}; "
                 "for images without a window use: puppet render RIG --handle X,Y,Z --out frame.png"
             )
-        self.window = self._create_window(size, visible, title)
-        self._shown_title = title
+        self._fixed_title = title  # None: "puppet — <rig>", kept current with the file name
+        self.window = self._create_window(size, visible, title or "puppet")
+        self._shown_title = title or "puppet"
         self.on_resize(None, *glfw.get_window_size(self.window))
         self.on_framebuffer_resize(None, *glfw.get_framebuffer_size(self.window))
         glfw.make_context_current(self.window)
@@ -552,8 +556,11 @@ class ViewerWindow:
 
     def _title(self) -> str:
         ed = self.editor
+        star = " *" if ed.dirty else ""
+        if self._fixed_title:
+            return self._fixed_title + star
         name = ed.path.name if ed.path else (ed.rig.name or ed.rig.skeleton.name or "new rig")
-        return f"puppet — {name}{' *' if ed.dirty else ''}"
+        return f"puppet — {name}{star}"
 
     def _multisampled(self, size):
         """The multisampled framebuffer the 3D view is drawn into, resized with the window."""
