@@ -201,10 +201,13 @@ def test_frames_of_a_handle_path_match_single_renders(flat):
 
 def test_long_recorded_paths_are_drawn(flat):
     rig = Rig(characters.load("humanoid"))
-    t = np.linspace(0, 40 * np.pi, 12000)
-    path = np.stack([0.6 * np.cos(t), 1.2 + 0.3 * np.sin(3 * t), 0.6 * np.sin(t)], 1)
-    cam = Camera(target=np.array([0.0, 1.0, 0.0]), distance=3.5, pitch=30.0)
+    # 11000 samples standing still, then a sweep: only the tail (beyond the line
+    # buffer's first allocation) is visible, so it must have been uploaded.
+    still = np.tile([[0.8, 0.05, -2.0]], (11000, 1))
+    sweep = np.linspace([-0.8, 1.7, 0.3], [0.8, 1.7, 0.3], 1000)
+    path = np.vstack([still, sweep])
+    cam = Camera(target=np.array([0.0, 1.0, 0.0]), distance=3.5, yaw=0.0, pitch=10.0)
     with_path = flat.render(rig, None, camera=cam, path=path)
     without = flat.render(rig, None, camera=cam)
     pinkish = lambda im: (im[..., 0] > im[..., 1] + 60) & (im[..., 2] > im[..., 1] + 20)  # noqa: E731
-    assert pinkish(with_path).sum() > pinkish(without).sum() + 500
+    assert pinkish(with_path).sum() > pinkish(without).sum() + 150
