@@ -264,6 +264,8 @@ def test_gui_undo_redo_reset_buttons(make_window):
 def test_gui_save_and_open(make_window, tmp_path):
     win = make_window()
     ed = win.editor
+    click(win, "Save")  # a built-in rig has no file yet: says where to type one
+    assert ed.status_error and "file field" in ed.status
     target = tmp_path / "mine.json"
     win.panel.file_path = str(target)
     click(win, "Set")

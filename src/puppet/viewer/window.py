@@ -450,6 +450,8 @@ class ViewerWindow:
         path = self.panel.file_path if self.panel is not None and self.panel.file_path else None
         if self.editor.path is not None and (path is None or path == str(self.editor.path)):
             path = None
+        if path is None and self.editor.path is None:
+            raise PuppetError("type a file name (e.g. my_rig.json) in the file field at the top, then Save")
         self.editor.save(path)
 
     def action_open(self):
