@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -155,12 +156,38 @@ def test_missing_port_is_a_clear_error(tmp_path):
 
 
 def test_port_without_permission_is_a_clear_error(simulator, port_path):
-    if os.geteuid() == 0:
-        pytest.skip("root opens any port")
     simulator("line")
     os.chmod(os.path.realpath(port_path), 0)
-    with pytest.raises(DeviceError, match="permission denied.*dialout"):
-        trackers.open_spec(f"line:{port_path}", {}).open()
+    if os.geteuid() != 0:
+        with pytest.raises(DeviceError, match="permission denied.*dialout"):
+            trackers.open_spec(f"line:{port_path}", {}).open()
+        return
+    # Root opens any port, so ask from a forked child that has dropped to an unprivileged
+    # user (CI runs as root). Opening a missing port first loads every module the open
+    # needs, since the child may not be able to read the interpreter's own files.
+    with pytest.raises(DeviceError):
+        trackers.open_spec(f"line:{port_path}.missing", {}).open()
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover - runs in the child
+        msg = "opened"
+        try:
+            os.setgroups([])
+            os.setgid(65534)
+            os.setuid(65534)
+            trackers.open_spec(f"line:{port_path}", {}).open()
+        except DeviceError as err:
+            msg = str(err)
+        except BaseException as err:  # noqa: BLE001
+            msg = f"{type(err).__name__}: {err}"
+        finally:
+            os.write(w, msg.encode()[:4000])
+            os._exit(0)
+    os.close(w)
+    out = os.read(r, 4096).decode()
+    os.close(r)
+    os.waitpid(pid, 0)
+    assert re.search("permission denied.*dialout", out), out
 
 
 def test_simulator_command_line_serves_a_port(tmp_path):
