@@ -28,6 +28,10 @@ MAX_RADIUS = 1.0e6
 #: arbitrary direction, so the joint counts as not converged (and falls back to polar).
 DEGENERATE = 1e-6
 
+#: Below this many poses, waking numba's thread pool costs more than it saves (under
+#: load a one-pose parallel call took milliseconds instead of microseconds).
+PARALLEL_FROM = 64
+
 KERNEL_LINEAR = 1  # φ(r) = r
 KERNEL_CUBIC = 3  # φ(r) = r³
 
@@ -246,10 +250,6 @@ def _forward_kinematics_serial(root, rot, parents, offsets):
     return world
 
 
-#: Below this many poses, waking the thread pool costs more than it saves.
-PARALLEL_FROM = 64
-
-
 def forward_kinematics(root, rot, parents, offsets):
     """World transforms (N, m, 4, 4) of N poses (root (N, 3), rot (N, m, 3, 3))."""
     if rot.shape[0] < PARALLEL_FROM:
@@ -458,11 +458,27 @@ def distance_matrix(centers, power):
 
 
 @_pjit
-def interpolate_many(xs, centers, mu, dirs, coef, kernel):
-    """Raw channel values (N, k) at xs (N, 3), before orthonormalization."""
+def _interpolate_parallel(xs, centers, mu, dirs, coef, kernel):
     n = xs.shape[0]
     out = np.empty((n, coef.shape[1]))
     for i in nb.prange(n):
         phi = np.empty(centers.shape[0])
         _interpolate_into(xs[i], centers, mu, dirs, coef, kernel, out[i], phi)
     return out
+
+
+@_jit
+def _interpolate_serial(xs, centers, mu, dirs, coef, kernel):
+    n = xs.shape[0]
+    out = np.empty((n, coef.shape[1]))
+    phi = np.empty(centers.shape[0])
+    for i in range(n):
+        _interpolate_into(xs[i], centers, mu, dirs, coef, kernel, out[i], phi)
+    return out
+
+
+def interpolate_many(xs, centers, mu, dirs, coef, kernel):
+    """Raw channel values (N, k) at xs (N, 3), before orthonormalization."""
+    if xs.shape[0] < PARALLEL_FROM:
+        return _interpolate_serial(xs, centers, mu, dirs, coef, kernel)
+    return _interpolate_parallel(xs, centers, mu, dirs, coef, kernel)
