@@ -31,6 +31,9 @@ DEGENERATE = 1e-6
 #: Below this many poses, waking numba's thread pool costs more than it saves (under
 #: load a one-pose parallel call took milliseconds instead of microseconds).
 PARALLEL_FROM = 64
+#: Poses per parallel work item: each item allocates its scratch once, not per pose
+#: (allocating inside the parallel loop cost more than the maths).
+CHUNK = 256
 
 KERNEL_LINEAR = 1  # φ(r) = r
 KERNEL_CUBIC = 3  # φ(r) = r³
@@ -392,50 +395,81 @@ def world_one(x, floats, ints, world, ok):
     return bad
 
 
-#: Poses per parallel work item: each item allocates its scratch once, not per pose
-#: (allocating inside the parallel loop costs more than the maths).
-CHUNK = 256
+
+
+
+@_jit
+def _poses_chunk(xs, lo, hi, floats, ints, root, rot, ok):
+    centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
+    values = np.empty(k)
+    phi = np.empty(centers.shape[0])
+    scratch = np.empty((6, 3))
+    bad = 0
+    for i in range(lo, hi):
+        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root[i], rot[i], ok[i], values, phi,
+                          scratch)
+    return bad
+
+
+@_jit
+def _worlds_chunk(xs, lo, hi, floats, ints, world, ok):
+    centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
+    values = np.empty(k)
+    phi = np.empty(centers.shape[0])
+    scratch = np.empty((6, 3))
+    root = np.empty(3)
+    rot = np.empty((m, 3, 3))
+    bad = 0
+    for i in range(lo, hi):
+        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root, rot, ok[i], values, phi, scratch)
+        _fk_into(root, rot, parents, offsets, world[i])
+    return bad
 
 
 @_pjit
+def _poses_parallel(xs, floats, ints, root, rot, ok):
+    n = xs.shape[0]
+    bad = 0
+    for c in nb.prange((n + CHUNK - 1) // CHUNK):
+        bad += _poses_chunk(xs, c * CHUNK, min(n, (c + 1) * CHUNK), floats, ints, root, rot, ok)
+    return bad
+
+
+@_pjit
+def _worlds_parallel(xs, floats, ints, world, ok):
+    n = xs.shape[0]
+    bad = 0
+    for c in nb.prange((n + CHUNK - 1) // CHUNK):
+        bad += _worlds_chunk(xs, c * CHUNK, min(n, (c + 1) * CHUNK), floats, ints, world, ok)
+    return bad
+
+
+@_jit
+def _poses_serial(xs, floats, ints, root, rot, ok):
+    return _poses_chunk(xs, 0, xs.shape[0], floats, ints, root, rot, ok)
+
+
+@_jit
+def _worlds_serial(xs, floats, ints, world, ok):
+    return _worlds_chunk(xs, 0, xs.shape[0], floats, ints, world, ok)
+
+
 def poses_many(xs, floats, ints, root, rot, ok):
-    """Batched :func:`pose_one` over xs (N, 3) in parallel; ``ok`` is (N, m).
+    """Batched :func:`pose_one` over xs (N, 3) (in parallel from ``PARALLEL_FROM`` poses); ``ok`` is (N, m).
 
     Returns the number of (pose, joint) pairs that did not converge. Inputs must be
     finite (checked by the caller once for the whole batch).
     """
-    centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
-    n = xs.shape[0]
-    chunks = (n + CHUNK - 1) // CHUNK
-    bad = 0
-    for c in nb.prange(chunks):
-        values = np.empty(k)
-        phi = np.empty(centers.shape[0])
-        scratch = np.empty((6, 3))
-        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-            bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root[i], rot[i], ok[i], values, phi,
-                              scratch)
-    return bad
+    if xs.shape[0] < PARALLEL_FROM:
+        return _poses_serial(xs, floats, ints, root, rot, ok)
+    return _poses_parallel(xs, floats, ints, root, rot, ok)
 
 
-@_pjit
 def worlds_many(xs, floats, ints, world, ok):
     """Batched :func:`world_one` over xs (N, 3) into world (N, m, 4, 4); ``ok`` is (N, m)."""
-    centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
-    n = xs.shape[0]
-    chunks = (n + CHUNK - 1) // CHUNK
-    bad = 0
-    for c in nb.prange(chunks):
-        values = np.empty(k)
-        phi = np.empty(centers.shape[0])
-        scratch = np.empty((6, 3))
-        root = np.empty(3)
-        rot = np.empty((m, 3, 3))
-        for i in range(c * CHUNK, min(n, (c + 1) * CHUNK)):
-            bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root, rot, ok[i], values, phi,
-                              scratch)
-            _fk_into(root, rot, parents, offsets, world[i])
-    return bad
+    if xs.shape[0] < PARALLEL_FROM:
+        return _worlds_serial(xs, floats, ints, world, ok)
+    return _worlds_parallel(xs, floats, ints, world, ok)
 
 
 @_jit
