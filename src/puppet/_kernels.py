@@ -113,11 +113,11 @@ def _polar_into(m):
 
 
 @_jit
-def orthonormalize_into(m, method, scratch):
+def orthonormalize_into(m, method):
     """Orthonormalize the 3×3 ``m`` in place; return False if "paper" did not converge.
 
     The paper's iteration is written on scalars (the columns x, y, z) so it stays in
-    registers; ``scratch`` is unused by it and kept for the polar fallback's callers.
+    registers.
     """
     if method == METHOD_NONE:
         return True
@@ -199,9 +199,8 @@ def orthonormalize_into(m, method, scratch):
 @_jit
 def orthonormalize_many(mats, method, ok):
     """In place over (K, 3, 3); ``ok[i]`` False where the paper's iteration did not converge."""
-    scratch = np.empty((6, 3))
     for i in range(mats.shape[0]):
-        ok[i] = orthonormalize_into(mats[i], method, scratch)
+        ok[i] = orthonormalize_into(mats[i], method)
 
 
 @_jit
@@ -260,16 +259,23 @@ def forward_kinematics(root, rot, parents, offsets):
     return _forward_kinematics_parallel(root, rot, parents, offsets)
 
 
-@_jit
-def _interpolate_into(x, centers, mu, dirs, coef, kernel, values, phi):
+# Fused multiply-add is allowed here only: it changes rounding at the 1e-16 level and
+# lets the product below run ~1.7x faster.
+_jit_fma = nb.njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+
+
+@_jit_fma
+def _interpolate_into(x, centers, mu, dirs, coef, kernel, values, w):
     """Raw channel values at handle ``x``: Σ_j d_j φ(‖x − c_j‖) + a0 + a·(x − μ)ᵀU.
 
     ``coef`` is (n + 1 + r, k): the n RBF weights, then the constant, then one row
-    per direction of the keys' affine span (``dirs`` (r, 3)).
+    per direction of the keys' affine span (``dirs`` (r, 3)). ``w`` (n + 1 + r,) is
+    scratch for the basis values, so the sum is one vector–matrix product.
     """
     n = centers.shape[0]
     r = dirs.shape[0]
     k = coef.shape[1]
+    q = coef.shape[0]
     # Pull absurdly far handles back (see MAX_RADIUS).
     d0 = x[0] - mu[0]
     d1 = x[1] - mu[1]
@@ -286,28 +292,36 @@ def _interpolate_into(x, centers, mu, dirs, coef, kernel, values, phi):
         x0 = mu[0] + d0
         x1 = mu[1] + d1
         x2 = mu[2] + d2
-    for c in range(k):
-        values[c] = coef[n, c]
     for j in range(n):
         e0 = x0 - centers[j, 0]
         e1 = x1 - centers[j, 1]
         e2 = x2 - centers[j, 2]
         dist = math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
-        phi[j] = dist if kernel == KERNEL_LINEAR else dist * dist * dist
-    for j in range(n):
-        pj = phi[j]
-        if pj != 0.0:
-            for c in range(k):
-                values[c] += pj * coef[j, c]
+        w[j] = dist if kernel == KERNEL_LINEAR else dist * dist * dist
+    w[n] = 1.0
     for i in range(r):
-        pi = d0 * dirs[i, 0] + d1 * dirs[i, 1] + d2 * dirs[i, 2]
-        row = n + 1 + i
+        w[n + 1 + i] = d0 * dirs[i, 0] + d1 * dirs[i, 1] + d2 * dirs[i, 2]
+    for c in range(k):
+        values[c] = 0.0
+    # Four rows per pass: one load/store of values per four multiply-adds.
+    j = 0
+    while j + 4 <= q:
+        w0 = w[j]
+        w1 = w[j + 1]
+        w2 = w[j + 2]
+        w3 = w[j + 3]
         for c in range(k):
-            values[c] += pi * coef[row, c]
+            values[c] += w0 * coef[j, c] + w1 * coef[j + 1, c] + w2 * coef[j + 2, c] + w3 * coef[j + 3, c]
+        j += 4
+    while j < q:
+        wj = w[j]
+        for c in range(k):
+            values[c] += wj * coef[j, c]
+        j += 1
 
 
 @_jit
-def _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, values, phi, scratch):
+def _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, values, phi):
     """Interpolate at ``x`` and orthonormalize: fills root (3,), rot (m,3,3), ok (m,).
 
     Returns the number of joints that did not converge.
@@ -323,7 +337,7 @@ def _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, values
         for a in range(3):
             for b in range(3):
                 rot[j, a, b] = values[base + 3 * a + b]
-        ok[j] = orthonormalize_into(rot[j], method, scratch)
+        ok[j] = orthonormalize_into(rot[j], method)
         if not ok[j]:
             bad += 1
     return bad
@@ -332,7 +346,8 @@ def _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, values
 # -- packed models ----------------------------------------------------------------------
 # Calling a jitted function costs ~0.25 µs per argument on the development machine, so a
 # fitted model travels as one float64 buffer and one int64 buffer:
-#   ints   = [n, r, k, m, kernel, method, parents[0..m)]
+#   ints   = [n, r, k, m, kernel, method, parents[0..m), flags[0..m)]
+#            (flags: scratch where single-pose calls leave each joint's convergence)
 #   floats = [mu (3), centers (n·3), dirs (r·3), coef ((n+1+r)·k), offsets (m·3)]
 
 INT_HEADER = 6
@@ -364,50 +379,52 @@ def _finite3(x):
 
 
 @_jit
-def pose_one(x, floats, ints, root, rot, ok):
-    """Handle ``x`` (3,) → root (3,), rot (m,3,3) in place.
+def pose_one(x, floats, ints, out):
+    """Handle ``x`` (3,) → ``out`` (3 + 9m,): the root, then the m rotations row-major.
 
-    Returns the number of joints whose orthonormalization did not converge (flags in
-    ``ok``), or −1 if ``x`` is not finite (outputs untouched).
+    Returns the number of joints whose orthonormalization did not converge (their
+    flags are left in ``ints``' tail, see :func:`flags`), or −1 if ``x`` is not finite.
     """
     if not _finite3(x):
         return -1
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
-    values = np.empty(k)
-    phi = np.empty(centers.shape[0])
-    scratch = np.empty((6, 3))
-    return _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, values, phi, scratch)
+    # One allocation for all the scratch (allocations cost more than the maths here).
+    work = np.empty(k + coef.shape[0])
+    root = out[:3]
+    rot = out[3:].reshape((m, 3, 3))
+    ok = ints[INT_HEADER + m:INT_HEADER + 2 * m]
+    return _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, work[:k], work[k:])
 
 
 @_jit
-def world_one(x, floats, ints, world, ok):
+def world_one(x, floats, ints, world):
     """Handle ``x`` (3,) → world transforms (m, 4, 4) in place; returns as :func:`pose_one`."""
     if not _finite3(x):
         return -1
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
-    values = np.empty(k)
-    phi = np.empty(centers.shape[0])
-    scratch = np.empty((6, 3))
-    root = np.empty(3)
-    rot = np.empty((m, 3, 3))
-    bad = _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, values, phi, scratch)
+    work = np.empty(k + coef.shape[0] + 3 + 9 * m)
+    root = work[k + coef.shape[0]:k + coef.shape[0] + 3]
+    rot = work[k + coef.shape[0] + 3:].reshape((m, 3, 3))
+    ok = ints[INT_HEADER + m:INT_HEADER + 2 * m]
+    bad = _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, work[:k], work[k:k + coef.shape[0]])
     _fk_into(root, rot, parents, offsets, world)
     return bad
 
 
-
+def flags(ints) -> np.ndarray:
+    """Per-joint convergence flags (m,) left by the last single-pose call on this buffer."""
+    m = int(ints[3])
+    return ints[INT_HEADER + m:INT_HEADER + 2 * m] != 0
 
 
 @_jit
 def _poses_chunk(xs, lo, hi, floats, ints, root, rot, ok):
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
     values = np.empty(k)
-    phi = np.empty(centers.shape[0])
-    scratch = np.empty((6, 3))
+    phi = np.empty(coef.shape[0])
     bad = 0
     for i in range(lo, hi):
-        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root[i], rot[i], ok[i], values, phi,
-                          scratch)
+        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root[i], rot[i], ok[i], values, phi)
     return bad
 
 
@@ -415,13 +432,12 @@ def _poses_chunk(xs, lo, hi, floats, ints, root, rot, ok):
 def _worlds_chunk(xs, lo, hi, floats, ints, world, ok):
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
     values = np.empty(k)
-    phi = np.empty(centers.shape[0])
-    scratch = np.empty((6, 3))
+    phi = np.empty(coef.shape[0])
     root = np.empty(3)
     rot = np.empty((m, 3, 3))
     bad = 0
     for i in range(lo, hi):
-        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root, rot, ok[i], values, phi, scratch)
+        bad += _pose_into(xs[i], centers, mu, dirs, coef, kernel, method, root, rot, ok[i], values, phi)
         _fk_into(root, rot, parents, offsets, world[i])
     return bad
 
@@ -496,7 +512,7 @@ def _interpolate_parallel(xs, centers, mu, dirs, coef, kernel):
     n = xs.shape[0]
     out = np.empty((n, coef.shape[1]))
     for i in nb.prange(n):
-        phi = np.empty(centers.shape[0])
+        phi = np.empty(coef.shape[0])
         _interpolate_into(xs[i], centers, mu, dirs, coef, kernel, out[i], phi)
     return out
 
@@ -505,7 +521,7 @@ def _interpolate_parallel(xs, centers, mu, dirs, coef, kernel):
 def _interpolate_serial(xs, centers, mu, dirs, coef, kernel):
     n = xs.shape[0]
     out = np.empty((n, coef.shape[1]))
-    phi = np.empty(centers.shape[0])
+    phi = np.empty(coef.shape[0])
     for i in range(n):
         _interpolate_into(xs[i], centers, mu, dirs, coef, kernel, out[i], phi)
     return out

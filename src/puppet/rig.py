@@ -285,8 +285,8 @@ class Rig:
         """
         return self._unconverged
 
-    def _packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(floats, ints, ok-buffer) for the kernels, rebuilt when the rig changes."""
+    def _packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(floats, ints) for the kernels, rebuilt when the rig changes."""
         if self._pack is None or self._pack_revision != self.revision:
             model = self._fitted()
             sk = self.skeleton
@@ -295,33 +295,36 @@ class Rig:
                 [model.centers.shape[0], model.dirs.shape[0], model.coef.shape[1], m, model.kernel,
                  _method_code(self._method)],
                 sk.parents,
+                np.ones(m),  # convergence flags of the last single-pose call
             ]).astype(np.int64)
             floats = np.concatenate([model.mu, model.centers.ravel(), model.dirs.ravel(), model.coef.ravel(),
                                      sk.offsets.ravel()])
-            self._pack = (floats, ints, np.empty(m, dtype=np.bool_))
+            self._pack = (floats, ints)
             self._pack_revision = self.revision
         return self._pack
 
     def _report(self, bad: int, ok: np.ndarray) -> None:
+        """Remember which joints did not converge: ``ok`` is (m,) or (N, m) flags."""
         if bad == 0:
             self._unconverged = ()
         else:
-            flags = ok if ok.ndim == 1 else ok.all(axis=0)
-            self._unconverged = tuple(self.skeleton.joints[j] for j in np.flatnonzero(~flags))
+            good = ok if ok.ndim == 1 else ok.all(axis=0)
+            self._unconverged = tuple(self.skeleton.joints[j] for j in np.flatnonzero(~good))
 
     def pose_at(self, position) -> Pose:
         """The pose at handle ``position`` (3,), metres."""
         x = _vec3(position)
-        floats, ints, ok = self._packed()
+        floats, ints = self._packed()
         m = len(self.skeleton)
         buf = np.empty(3 + 9 * m)
-        root = buf[:3]
-        rot = buf[3:].reshape(m, 3, 3)
-        bad = _kernels.pose_one(x, floats, ints, root, rot, ok)
-        if bad < 0:
-            raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
-        self._report(bad, ok)
-        pose = _pose_raw(root, rot)
+        bad = _kernels.pose_one(x, floats, ints, buf)
+        if bad:
+            if bad < 0:
+                raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
+            self._report(bad, _kernels.flags(ints))
+        else:
+            self._unconverged = ()
+        pose = _pose_raw(buf[:3], buf[3:].reshape(m, 3, 3))
         if self._ik_index is not None:
             pose = self._solve_ik(pose, x)
         return pose
@@ -329,7 +332,7 @@ class Rig:
     def poses_at(self, positions) -> Pose:
         """Batched :meth:`pose_at`: positions (N, 3) → a Pose with root (N, 3), rotations (N, m, 3, 3)."""
         xs = self._check_positions(positions)
-        floats, ints, _ = self._packed()
+        floats, ints = self._packed()
         n, m = xs.shape[0], len(self.skeleton)
         root = np.empty((n, 3))
         rot = np.empty((n, m, 3, 3))
@@ -348,12 +351,15 @@ class Rig:
         if self._ik_index is not None:
             return self.skeleton.world(self.pose_at(position))
         x = _vec3(position)
-        floats, ints, ok = self._packed()
+        floats, ints = self._packed()
         world = np.empty((len(self.skeleton), 4, 4))
-        bad = _kernels.world_one(x, floats, ints, world, ok)
-        if bad < 0:
-            raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
-        self._report(bad, ok)
+        bad = _kernels.world_one(x, floats, ints, world)
+        if bad:
+            if bad < 0:
+                raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
+            self._report(bad, _kernels.flags(ints))
+        else:
+            self._unconverged = ()
         return world
 
     def worlds_at(self, positions, out: np.ndarray | None = None) -> np.ndarray:
@@ -374,7 +380,7 @@ class Rig:
             out = np.empty((n, m, 4, 4))
         elif out.shape != (n, m, 4, 4) or out.dtype != np.float64 or not out.flags.c_contiguous:
             raise ValueError(f"out: must be a C-contiguous float64 array of shape {(n, m, 4, 4)}")
-        floats, ints, _ = self._packed()
+        floats, ints = self._packed()
         ok = np.empty((n, m), dtype=np.bool_)
         self._report(_kernels.worlds_many(xs, floats, ints, out, ok), ok)
         return out
