@@ -21,7 +21,7 @@ import numpy as np
 
 from . import _kernels, rbf
 from .errors import FileFormatError
-from .rotation import METHODS, _method_code
+from .rotation import _method_code
 from .skeleton import Pose, Skeleton
 
 #: Keys closer than this (metres) are the same key: setting one replaces the other.
@@ -311,19 +311,22 @@ class Rig:
             good = ok if ok.ndim == 1 else ok.all(axis=0)
             self._unconverged = tuple(self.skeleton.joints[j] for j in np.flatnonzero(~good))
 
+    def _single_status(self, bad: int, ints: np.ndarray, position) -> None:
+        """Act on a single-pose kernel's result: −1 = non-finite handle, > 0 = unconverged joints."""
+        if not bad:
+            self._unconverged = ()
+        elif bad < 0:
+            raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
+        else:
+            self._report(bad, _kernels.flags(ints))
+
     def pose_at(self, position) -> Pose:
         """The pose at handle ``position`` (3,), metres."""
         x = _vec3(position)
         floats, ints = self._packed()
         m = len(self.skeleton)
         buf = np.empty(3 + 9 * m)
-        bad = _kernels.pose_one(x, floats, ints, buf)
-        if bad:
-            if bad < 0:
-                raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
-            self._report(bad, _kernels.flags(ints))
-        else:
-            self._unconverged = ()
+        self._single_status(_kernels.pose_one(x, floats, ints, buf), ints, position)
         pose = _pose_raw(buf[:3], buf[3:].reshape(m, 3, 3))
         if self._ik_index is not None:
             pose = self._solve_ik(pose, x)
@@ -353,13 +356,7 @@ class Rig:
         x = _vec3(position)
         floats, ints = self._packed()
         world = np.empty((len(self.skeleton), 4, 4))
-        bad = _kernels.world_one(x, floats, ints, world)
-        if bad:
-            if bad < 0:
-                raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
-            self._report(bad, _kernels.flags(ints))
-        else:
-            self._unconverged = ()
+        self._single_status(_kernels.world_one(x, floats, ints, world), ints, position)
         return world
 
     def worlds_at(self, positions, out: np.ndarray | None = None) -> np.ndarray:

@@ -731,33 +731,16 @@ def walk_take(walk: Walk):
 def take_poses(take, rig=None) -> Pose:
     """World poses of a walk take, honouring its ``stance`` events (see :func:`walk_take`).
 
+    The same as ``take.poses(rig)``: :meth:`puppet.take.Take.poses` evaluates each
+    frame with the key set of the foot then in stance.
+
     Parameters
     ----------
     take : puppet.take.Take
     rig : puppet.Rig, optional
         The walking rig for the first foot (default: the take's embedded rig).
     """
-    rig = take.rig if rig is None else rig
-    feet = tuple(take.header.get("meta", {}).get("walk", {}).get("feet", ("l_ankle", "r_ankle")))
-    rigs = walking_rigs(rig, feet)
-    n = len(take.times)
-    side = np.zeros(n, dtype=np.int64)
-    for e in take.events:
-        if e.kind == "stance":
-            side[e.sample_index:] = 1 if e.data.get("mirror") else 0
-    m = len(rig.skeleton)
-    root = np.empty((n, 3))
-    rot = np.empty((n, m, 3, 3))
-    for s in (0, 1):
-        idx = np.flatnonzero(side == s)
-        if len(idx):
-            p = rigs[s].poses_at(take.handles[idx])
-            root[idx] = p.root
-            rot[idx] = p.rotations
-    local = Pose(root, rot)
-    if take.roots is None:
-        return local
-    return to_world(take.roots, local)
+    return take.poses(rig)
 
 
 def main(argv=None) -> int:

@@ -325,7 +325,7 @@ def _run_session(args, spec: str, rig, printer, duration=None, progress=None) ->
                 from ..errors import PuppetError
 
                 raise PuppetError(f"no display (DISPLAY is not set), so no window can open; "
-                                  f"add --headless to run without one")
+                                  "add --headless to run without one")
             run_window(rig, session=session, title=f"puppet — {device.info.spec}")
     finally:
         if progress is not None:
