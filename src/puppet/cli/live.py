@@ -324,7 +324,7 @@ def _run_session(args, spec: str, rig, printer, duration=None, progress=None) ->
             if not _has_display():
                 from ..errors import PuppetError
 
-                raise PuppetError(f"no display (DISPLAY is not set), so no window can open; "
+                raise PuppetError("no display (DISPLAY is not set), so no window can open; "
                                   "add --headless to run without one")
             run_window(rig, session=session, title=f"puppet — {device.info.spec}")
     finally:
