@@ -4,9 +4,14 @@ from __future__ import annotations
 
 import os
 
-# A GPU workstation must render the same pixels as CI's llvmpipe for golden images.
+# A GPU workstation must render the same pixels as CI's llvmpipe for golden images;
+# PyOpenGL (the imgui backend) must use EGL like glfw's window context. Both must be
+# set before any GL library loads.
 os.environ.setdefault("LIBGL_ALWAYS_SOFTWARE", "1")
+os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -65,3 +70,49 @@ def wave():
     from puppet import rigs
 
     return rigs.load("wave")
+
+
+def missing_tool(what: str):
+    """Skip on a user's machine that lacks ``what``; fail in CI (``CI`` set), where it must run."""
+    if os.environ.get("CI"):
+        pytest.fail(f"{what} is missing in CI (Debian: apt-get install xvfb xauth xdotool)")
+    pytest.skip(f"{what} not installed")
+
+
+@pytest.fixture(scope="session")
+def xdisplay():
+    """An X display name for glfw windows (starts Xvfb when there is none)."""
+    if os.environ.get("DISPLAY"):
+        yield os.environ["DISPLAY"]
+        return
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None:
+        missing_tool("Xvfb")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(
+        [xvfb, "-displayfd", str(write_fd), "-screen", "0", "1600x1200x24", "-nolisten", "tcp"],
+        pass_fds=(write_fd,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    os.close(write_fd)
+    with os.fdopen(read_fd) as fh:
+        number = fh.readline().strip()
+    if not number:
+        proc.kill()
+        pytest.fail("Xvfb started but reported no display number")
+    display = f":{number}"
+    os.environ["DISPLAY"] = display
+    try:
+        yield display
+    finally:
+        try:
+            import glfw
+
+            glfw.terminate()  # drop the X connection before the server goes away
+        except Exception:
+            pass
+        os.environ.pop("DISPLAY", None)
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
