@@ -374,3 +374,13 @@ def test_ik_effector_pulls_onto_the_handle():
         ed.set_ik("tail")
     ed.set_ik(None)
     assert ed.rig.ik is None and "IK off" in ed.status
+
+
+def test_ik_chain_can_be_chosen():
+    ed = Editor(rigs.load("wave"))
+    ed.set_ik("l_wrist")
+    assert ed.rig.ik.chain == ("l_shoulder", "l_elbow")
+    ed.set_ik("l_wrist", ["spine", "chest", "l_shoulder", "l_elbow"])
+    assert ed.rig.ik.chain == ("spine", "chest", "l_shoulder", "l_elbow")
+    with pytest.raises(PuppetError, match="IK"):
+        ed.set_ik("l_wrist", ["r_shoulder"])

@@ -470,3 +470,12 @@ def test_window_title_names_the_rig_and_marks_unsaved_changes(make_window, xdisp
         assert fixed._shown_title == "live: spacemouse"
     finally:
         fixed.close()
+
+
+def test_panel_offers_the_ik_chains_of_the_effector(make_window):
+    win = make_window()
+    win.editor.set_ik("r_wrist")
+    win.frame(1 / 60)  # the panel draws the effector and its chain choices
+    win.editor.set_ik("r_wrist", ["chest", "r_shoulder", "r_elbow"])
+    win.frame(1 / 60)
+    assert win.editor.rig.ik.chain == ("chest", "r_shoulder", "r_elbow")

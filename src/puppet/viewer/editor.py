@@ -526,13 +526,18 @@ class Editor:
         self.evaluate()
         self.status = f"{name} = {value}"
 
-    def set_ik(self, effector: str | None) -> None:
-        """Pull joint ``effector`` onto the handle after interpolation (paper §3.1); None: off."""
-        current = self.rig.ik.effector if self.rig.ik is not None else None
-        if effector == current:
+    def set_ik(self, effector: str | None, chain=None) -> None:
+        """Pull joint ``effector`` onto the handle after interpolation (paper §3.1); None: off.
+
+        ``chain`` (joint names) is what IK may bend; None: up to the nearest branch point.
+        """
+        current = (self.rig.ik.effector, self.rig.ik.chain) if self.rig.ik is not None else None
+        if effector is None and current is None:
+            return
+        if current is not None and effector == current[0] and (chain is None or tuple(chain) == current[1]):
             return
         try:
-            self.rig.set_ik(effector)
+            self.rig.set_ik(effector, chain)
         except ValueError as err:
             raise PuppetError(f"IK: {err}") from None
         self.evaluate()

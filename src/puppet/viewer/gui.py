@@ -243,6 +243,18 @@ class Panel:
         changed, new = imgui.combo("IK effector", current, options)
         if changed and new != current:
             self._apply(lambda: ed.set_ik(None if new == 0 else options[new]))
+        if rig.ik is not None:
+            # The chain IK may bend: every unbroken parent path above the effector.
+            from .. import ik
+
+            sk = ed.skeleton
+            chains = [tuple(sk.joints[j] for j in c) for c in ik.candidate_chains(sk, rig.ik.effector)]
+            labels = [" > ".join(c) for c in chains]
+            at = chains.index(rig.ik.chain) if rig.ik.chain in chains else 0
+            changed, pick = imgui.combo("IK chain", at, labels)
+            if changed and pick != at:
+                effector, chosen = rig.ik.effector, list(chains[pick])
+                self._apply(lambda: ed.set_ik(effector, chosen))
         imgui.pop_item_width()
 
         imgui.separator_text("Handle and pose")
