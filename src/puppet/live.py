@@ -289,6 +289,7 @@ class _Recording:
         self.t0 = t0  # device time of take t = 0 (None until the first sample)
         self.last_t = 0.0
         self.reported_error: str | None = None
+        self.stance: int | None = None  # walking: the stance foot last written (None: none yet)
 
 
 class LiveSession:
@@ -316,13 +317,19 @@ class LiveSession:
         Whether the device's ``record`` button starts / stops takes (False when a
         whole replayed log is being turned into one take: its own record presses
         must not cut it).
+    walker : puppet.walk.Walker, optional
+        Walking (paper §3.2): the device steers the character's body over the
+        ground instead of moving the handle (:class:`puppet.walk.WalkDriver`); the
+        handle stays planted under the stance foot. Takes then hold the handle in the
+        character's frame, the root motion and the ``stance`` events.
 
     Attributes
     ----------
     handle : ndarray, shape (3,)
-        The current handle, metres, scene frame.
+        The current handle, metres, scene frame (walking: the planted handle).
     pose : puppet.skeleton.Pose
-        The rig's pose at the handle (the rest pose while the rig has no keys).
+        The rig's pose at the handle (the rest pose while the rig has no keys);
+        walking, the world pose of the walking body.
     latency : LatencyLog
     messages : list of str
     ended : bool
@@ -333,7 +340,7 @@ class LiveSession:
 
     def __init__(self, device, rig, mapping=None, config=None, *, take_path=None,
                  on_message: Callable[[str], None] | None = None, min_free: int = MIN_FREE_BYTES,
-                 button_record: bool = True):
+                 button_record: bool = True, walker=None):
         from .devices.mapping import mapping_for
 
         self.device = device
@@ -352,8 +359,16 @@ class LiveSession:
         self.on_message = on_message
         self.min_free = int(min_free)
         self.button_record = bool(button_record)
-        self.handle = np.array(self.mapping.handle, dtype=np.float64).reshape(3)
-        self.pose = self._evaluate(self.handle)
+        self.walk = None
+        if walker is not None:
+            from .walk import WalkDriver
+
+            self.walk = WalkDriver(walker)
+            self.handle = walker.handle.copy()
+            self.pose = walker.pose()
+        else:
+            self.handle = np.array(self.mapping.handle, dtype=np.float64).reshape(3)
+            self.pose = self._evaluate(self.handle)
         self.latency = LatencyLog()
         self.messages: list[str] = []
         self.takes: list[Path] = []
@@ -514,8 +529,11 @@ class LiveSession:
         arrival = self._arrival if self._arrival is not None else time.perf_counter()
         handle = self.mapping.update(sample)
         if handle is not None:
-            self.handle = np.array(handle, dtype=np.float64)
-            self.pose = self._evaluate(self.handle)
+            if self.walk is not None:
+                self._walk_to(float(sample.t), handle)
+            else:
+                self.handle = np.array(handle, dtype=np.float64)
+                self.pose = self._evaluate(self.handle)
         self.latency.add(arrival, time.perf_counter())
         self.samples += 1
         self._arrivals.append(arrival)
@@ -529,10 +547,23 @@ class LiveSession:
         if actions:
             self._actions.extend(actions)
 
+    def _walk_to(self, t: float, steer) -> None:
+        """Walking: the mapped handle steers the body; the pose is the walker's."""
+        self.pose = self.walk.update(t, steer)
+        self.handle = self.walk.walker.handle.copy()
+
     def _write_sample(self, rec: _Recording, t: float) -> None:
         t = max(t, rec.last_t)
         rec.last_t = t
-        rec.writer.add_sample(t, self.handle)
+        if self.walk is None:
+            rec.writer.add_sample(t, self.handle)
+            return
+        w = self.walk.walker
+        if rec.stance != w.stance:
+            # The take replays each stance with its foot's key set (Take.poses).
+            rec.writer.add_event(t, "stance", foot=w.feet[w.stance], mirror=bool(w.stance))
+            rec.stance = w.stance
+        rec.writer.add_sample(t, w.local_handle, root=w.root.copy())
 
     def _idle(self) -> None:
         """No sample this step: keep a rate-controlled handle moving, hold it through a gap."""
@@ -550,13 +581,18 @@ class LiveSession:
         if advance is None or velocity is None or not np.any(velocity):
             return
         # A steady push on a silent cap still moves the handle (rate control).
-        self.handle = np.array(advance(now), dtype=np.float64)
-        self.pose = self._evaluate(self.handle)
+        if self.walk is not None:
+            self._walk_to(now, advance(now))
+        else:
+            self.handle = np.array(advance(now), dtype=np.float64)
+            self.pose = self._evaluate(self.handle)
         if rec is not None and rec.t0 is not None:
             self._write_sample(rec, now - rec.t0)
 
     def _device_lost(self) -> None:
         self._lost = True
+        if self.walk is not None:
+            self.walk.reset_clock()  # the body stands still through the gap
         self._last_hold = time.monotonic()
         release = getattr(self.mapping, "release", None)
         if release is not None:
@@ -620,6 +656,8 @@ class LiveSession:
         session_meta = {"session": "live", "spec": info.spec, "mapping": type(self.mapping).__name__}
         if self.mapping_config is not None:
             session_meta["mapping_config"] = self.mapping_config
+        if self.walk is not None:
+            session_meta["walk"] = {"feet": list(self.walk.walker.feet)}
         session_meta.update(meta or {})
         writer = TakeWriter(path, self.rig, info, devlog=log_path, meta=session_meta, overwrite=overwrite)
         t0 = time.monotonic() if self.host_clock else self._last_device_t
@@ -708,6 +746,9 @@ class LiveSession:
     @_locked
     def set_key(self, pose=None) -> int:
         """Bind ``pose`` (default the pose shown) to the current handle as a key; recorded in the take."""
+        if self.walk is not None:
+            raise PuppetError("keys are not set while walking (the handle is planted); "
+                              "edit the walking rig with `puppet edit walk`")
         self.sync_rig()
         pose = self.pose if pose is None else pose
         i = self.rig.set_key(self.handle, pose)
@@ -954,6 +995,15 @@ class SessionSource:
                 return None
             self._last = s.handle.copy()
         return self._last.copy()
+
+    def world(self):
+        """Walking: (world pose, placement [x, z, heading], the stance foot's key set); else None."""
+        s = self.session
+        if s.walk is None:
+            return None
+        with s.lock:
+            w = s.walk.walker
+            return s.pose.copy(), w.root.copy(), w.rigs[w.stance]
 
     @property
     def status(self) -> str:

@@ -69,6 +69,7 @@ EVENT_KINDS = (
     "gap_start",
     "gap_end",
     "marker",
+    "stance",  # walking: the planted handle passed to foot ``foot``; ``mirror`` = its key set is mirrored
 )
 #: Events that change the rig, replayed by :meth:`Take.poses` when no rig is given.
 RIG_EVENTS = ("key_set", "key_removed", "key_moved", "settings")

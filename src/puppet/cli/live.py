@@ -39,6 +39,9 @@ def _common(p) -> None:
                    help="seconds between status lines in headless mode (default 0.5)")
     p.add_argument("--config", action="append", metavar="FILE",
                    help="mapping config file(s) to use instead of the user and project config")
+    p.add_argument("--walk", action="store_true",
+                   help="walking (paper §3.2): the device steers the body over the ground, the handle stays "
+                        "planted under the stance foot (default rig: walk)")
 
 
 def add_live(sub) -> None:
@@ -278,11 +281,17 @@ def run_window(rig, session=None, take=None, speed: float = 1.0, loop: bool = Tr
     # SIGTERM / Ctrl+C in the terminal close the window cleanly (the take is saved).
     stop = _Stop()
     poll = editor.update
+    followed = [None]  # walking: the body's last ground position, so the camera follows it
 
     def update(dt):
         if stop.flag:
             window.should_quit = True
         poll(dt)
+        if editor.walking is not None:
+            x, z = float(editor.walking[1][0]), float(editor.walking[1][1])
+            if followed[0] is not None:
+                window.camera.target = window.camera.target + [x - followed[0][0], 0.0, z - followed[0][1]]
+            followed[0] = (x, z)
 
     editor.update = update
     try:
@@ -299,11 +308,20 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _make_session(device, rig, config, take_path, printer, button_record=True):
+def _make_session(device, rig, config, take_path, printer, button_record=True, walk=False):
     from ..live import LiveSession
 
+    walker = None
+    if walk:
+        from ..walk import Walker
+
+        if rig.ik is None:
+            from ..errors import PuppetError
+
+            raise PuppetError("--walk needs a walking rig with a foot as its IK effector (e.g. --rig walk)")
+        walker = Walker(rig)
     return LiveSession(device, rig, config=config, take_path=take_path, on_message=printer.message,
-                       button_record=button_record)
+                       button_record=button_record, walker=walker)
 
 
 def _run_session(args, spec: str, rig, printer, duration=None, progress=None) -> int:
@@ -314,7 +332,7 @@ def _run_session(args, spec: str, rig, printer, duration=None, progress=None) ->
     record = getattr(args, "record", None)
     # A replayed log recorded as a take is recorded whole: its own record presses do not cut it.
     button_record = not (record and device.transport.finite)
-    session = _make_session(device, rig, config, record, printer, button_record)
+    session = _make_session(device, rig, config, record, printer, button_record, walk=getattr(args, "walk", False))
     try:
         if record:
             session.start_recording(record)
@@ -344,7 +362,7 @@ def cmd_live(args) -> int:
         raise PuppetError(f"--duration must be a positive number of seconds, got {args.duration}")
     if args.duration is not None and not args.headless:
         raise PuppetError("--duration is for --headless runs (close the window to stop)")
-    rig = load_rig(args.rig)
+    rig = load_rig(args.rig or ("walk" if args.walk else None))
     return _run_session(args, args.device, rig, StatusPrinter(), duration=args.duration)
 
 
@@ -396,7 +414,7 @@ def cmd_replay(args) -> int:
         if args.record:
             raise PuppetError(f"{args.file}: --record turns a device log into a take; this is already a take")
         return _replay_take(args, printer)
-    rig = load_rig(args.rig)
+    rig = load_rig(args.rig or ("walk" if args.walk else None))
     spec = f"replay:{args.file}?speed={args.speed:g}" + ("&loop=1" if args.loop and not args.headless else "")
     progress = None
     if args.headless and args.speed == 0 and not args.quiet:

@@ -242,6 +242,8 @@ class Editor:
     def __init__(self, rig, path=None, handle=None):
         self.playback: Playback = PathRecorder()
         self._source: HandleSource | None = None
+        #: (world pose, placement [x, z, heading], key rig) while a walking body is shown, else None
+        self.walking = None
         self._drag: _Drag | None = None
         self._load_state(rig, path, handle)
         self.status = "F1 shows the mouse and keyboard shortcuts"
@@ -334,14 +336,17 @@ class Editor:
     def scene(self) -> Scene:
         """What to draw now."""
         path = self.playback.path
+        walking = self.walking
         return build_scene(
             self.rig,
             self.handle,
             self.pose,
-            path=path if len(path) > 1 else None,
+            path=path if len(path) > 1 and walking is None else None,
             selected_key=self.selected_key,
             selected_joint=self.selected_joint,
             hover_joint=self.hover_joint,
+            placement=None if walking is None else walking[1],
+            key_rig=None if walking is None else walking[2],
         )
 
     def update(self, dt: float) -> None:
@@ -354,6 +359,11 @@ class Editor:
                 p = None
             if p is not None and self._drag is None:
                 self.move_handle(p)
+            # A walking body (paper §3.2): its world pose comes from the source, not the rig.
+            world = getattr(self._source, "world", None)
+            self.walking = world() if callable(world) else None
+            if self.walking is not None:
+                self.pose = self.walking[0]
         shown = self.playback.update(dt, self.handle)
         if shown is not None:
             self.handle = np.asarray(shown, dtype=np.float64).copy()

@@ -131,21 +131,35 @@ def build_scene(
     selected_joint: int | None = None,
     hover_joint: int | None = None,
     show_keys: bool = True,
+    placement=None,
+    key_rig=None,
 ) -> Scene:
     """The scene for ``rig`` with the handle at ``handle`` (3,).
 
     ``pose`` defaults to the rig's pose at the handle (the rest pose without keys).
     Key influence and the nearest key come from the rig at the handle.
+
+    Walking (paper §3.2): ``placement`` ``[x, z, heading]`` places the character on
+    the ground; ``pose`` is then its world pose, ``handle`` the planted handle in the
+    world, and the keys (of ``key_rig``, the stance foot's key set, default ``rig``)
+    are drawn in the character's frame, where they are evaluated.
     """
     h = None if handle is None else np.asarray(handle, dtype=np.float64).reshape(3)
     evaluated = pose is None
     if pose is None:
         pose = current_pose(rig, h)
-    keys = np.array([k.position for k in rig.keys], dtype=np.float64).reshape(-1, 3)
+    source = key_rig if key_rig is not None else rig
+    keys = np.array([k.position for k in source.keys], dtype=np.float64).reshape(-1, 3)
     weights = nearest = None
-    if len(keys) and h is not None:
-        weights = np.asarray(rig.weights_at(h), dtype=np.float64)
-        nearest = rig.nearest_key(h)
+    at = h
+    if placement is not None and h is not None:
+        from ..walk import local_handle, to_world_points
+
+        at = local_handle(np.asarray(placement, dtype=np.float64), h)
+        keys = to_world_points(np.asarray(placement, dtype=np.float64), keys)
+    if len(keys) and at is not None:
+        weights = np.asarray(source.weights_at(at), dtype=np.float64)
+        nearest = source.nearest_key(at)
     distorted = ()
     if evaluated and len(keys):
         names = set(rig.unconverged)
