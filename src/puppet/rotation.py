@@ -112,18 +112,22 @@ def from_axis_angle(axis, angle) -> np.ndarray:
 
 
 def _principal(axis: int, angle) -> np.ndarray:
-    # Scalar angles (the common case: a key pose, a walk heading per frame) skip the
-    # ~20 array operations of from_axis_angle.
+    # Built directly: a per-frame walk heading or a take's worth of them would otherwise
+    # pay the ~20 array operations of from_axis_angle.
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
     if isinstance(angle, (int, float, np.floating, np.integer)):
         c, s = math.cos(angle), math.sin(angle)
-        i, j = [(1, 2), (2, 0), (0, 1)][axis]
         out = np.eye(3)
-        out[i, i] = c
-        out[i, j] = -s
-        out[j, i] = s
-        out[j, j] = c
-        return out
-    return from_axis_angle(np.eye(3)[axis], angle)
+    else:
+        a = np.asarray(angle, dtype=np.float64)
+        c, s = np.cos(a), np.sin(a)
+        out = np.zeros(a.shape + (3, 3))
+        out[..., axis, axis] = 1.0
+    out[..., i, i] = c
+    out[..., i, j] = -s
+    out[..., j, i] = s
+    out[..., j, j] = c
+    return out
 
 
 def rot_x(angle) -> np.ndarray:

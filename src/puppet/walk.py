@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import PuppetError
+from .rotation import rot_y
 from .skeleton import Pose, Skeleton
 
 __all__ = [
@@ -213,20 +214,6 @@ def to_world(root, pose: Pose) -> Pose:
     rot = np.array(pose.rotations)
     rot[..., 0, :, :] = ry @ rot[..., 0, :, :]
     return Pose(p, rot)
-
-
-def rot_y(angle) -> np.ndarray:
-    """Rotations (..., 3, 3) by ``angle`` (...) radians about +Y; equals
-    :func:`puppet.rotation.rot_y`, built directly because the walker calls it per frame."""
-    a = np.asarray(angle, dtype=np.float64)
-    c, s = np.cos(a), np.sin(a)
-    out = np.zeros(a.shape + (3, 3))
-    out[..., 0, 0] = c
-    out[..., 0, 2] = s
-    out[..., 1, 1] = 1.0
-    out[..., 2, 0] = -s
-    out[..., 2, 2] = c
-    return out
 
 
 def _wrap(a: float) -> float:
