@@ -103,3 +103,21 @@ def test_end_sites_reach_the_part_ends(tmp_path, take):
     assert text.count("End Site") == 1
     # The tip sphere is centred 5 cm out: its End Site reaches 10 cm.
     assert "OFFSET 0.000000 0.100000 0.000000" in text.split("End Site")[1]
+
+
+def test_bvh_in_centimetres_scales_lengths_and_keeps_angles(tmp_path, rig, helpers):
+    import bvh as bvh_reader
+
+    t, h = helpers.sweep()
+    take = Take.from_arrays(rig, t, h)
+    m = bvh_reader.Bvh(export(take, tmp_path / "m.bvh", fps=30).read_text())
+    cm = bvh_reader.Bvh(export(take, tmp_path / "cm.bvh", fps=30, units="cm").read_text())
+    names = m.get_joints_names()
+    assert names == cm.get_joints_names()
+    for name in names[1:]:
+        np.testing.assert_allclose(np.array(cm.joint_offset(name)), 100 * np.array(m.joint_offset(name)), atol=1e-3)
+    a, b = np.array(m.frames, dtype=float), np.array(cm.frames, dtype=float)
+    np.testing.assert_allclose(b[:, :3], 100 * a[:, :3], atol=1e-3)  # root position
+    np.testing.assert_allclose(b[:, 3:], a[:, 3:], atol=1e-9)  # angles unchanged
+    with pytest.raises(Exception, match="units must be one of m, cm"):
+        export(take, tmp_path / "x.bvh", units="inch")

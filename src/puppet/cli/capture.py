@@ -87,6 +87,8 @@ def add_export(sub) -> None:
                    help="evaluate with this rig (file or built-in name) instead of the one recorded in the take")
     p.add_argument("--size", type=_size, metavar="WxH", help="video frame size (default 1280x720 MP4, 640x360 GIF)")
     p.add_argument("--poster", metavar="PNG", help="video: also save the middle frame as a PNG")
+    p.add_argument("--bvh-units", choices=("m", "cm"), default="m",
+                   help="BVH lengths in metres (default; Blender) or centimetres (MotionBuilder, Maya)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_export)
 
@@ -112,7 +114,8 @@ def cmd_export(args) -> int:
     frames = len(take.frame_times(args.fps)) if len(take) else 0
     for out, kind in zip(outs, kinds):
         with _progress(f"export {out.name}", args) as progress:
-            export(take, out, fps=args.fps, rig=rig, progress=progress, **(options if kind == "video" else {}))
+            extra = options if kind == "video" else {"units": args.bvh_units} if kind == "bvh" else {}
+            export(take, out, fps=args.fps, rig=rig, progress=progress, **extra)
         print(f"wrote {out} ({frames} frames at {args.fps:g} fps, {take.duration:.2f} s"
               f"{', rig ' + args.rig if args.rig else ''})")
     if options.get("poster"):

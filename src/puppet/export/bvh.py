@@ -10,8 +10,9 @@ Layout, as Blender, Maya and MotionBuilder read it:
   ``R = Rz(z) · Rx(x) · Ry(y)`` (column vectors), angles in degrees.
 - A joint without children ends in an ``End Site`` reaching to the far end of its
   part (or 5 cm up), so importers draw a bone of sensible length.
-- Units are metres, Y up, the character faces +Z (Blender's importer: keep scale 1,
-  forward -Z / up Y defaults map it correctly).
+- Units are metres (``units="cm"`` writes centimetres, what MotionBuilder and Maya
+  assume), Y up, the character faces +Z (Blender's importer: keep scale 1, forward
+  -Z / up Y defaults map it correctly).
 - Angles are continuous over time (no jumps at ±180°, no flips through ±90°).
 """
 
@@ -26,14 +27,20 @@ from . import atomic_output
 from .frames import EULER_ORDER, Frames
 
 CHANNEL_NAMES = {"X": "Xrotation", "Y": "Yrotation", "Z": "Zrotation"}
+#: Length units a BVH file can be written in, as metres per unit.
+UNITS = {"m": 1.0, "cm": 0.01}
 
 
-def write(take, path, fps: float = 30, rig=None, progress=None, poses=None, **options) -> Path:
-    """Export ``take`` at ``fps`` as BVH to ``path`` (atomically)."""
+def write(take, path, fps: float = 30, rig=None, progress=None, poses=None, units: str = "m", **options) -> Path:
+    """Export ``take`` at ``fps`` as BVH to ``path`` (atomically), lengths in ``units`` (m or cm)."""
     if options:
         raise TypeError(f"BVH export takes no options {sorted(options)}")
+    if units not in UNITS:
+        from ..errors import PuppetError
+
+        raise PuppetError(f"BVH units must be one of {', '.join(UNITS)}, got {units!r}")
     frames = Frames(take, fps, rig, progress=progress, poses=poses)
-    text = to_text(frames)
+    text = to_text(frames, scale=1.0 / UNITS[units])
     with atomic_output(path) as tmp:
         Path(tmp).write_text(text, encoding="ascii", newline="\n")
     return Path(path)
@@ -54,14 +61,14 @@ def end_site(part) -> np.ndarray:
     return axis * max(reach, 0.01)
 
 
-def hierarchy(skeleton, order: str = EULER_ORDER) -> str:
-    """The HIERARCHY section for ``skeleton``."""
+def hierarchy(skeleton, order: str = EULER_ORDER, scale: float = 1.0) -> str:
+    """The HIERARCHY section for ``skeleton`` (lengths in metres times ``scale``)."""
     rot_channels = " ".join(CHANNEL_NAMES[a] for a in order)
     out = io.StringIO()
     out.write("HIERARCHY\n")
 
     def fmt(v) -> str:
-        return " ".join(f"{float(x):.6f}" for x in v)
+        return " ".join(f"{float(x) * scale:.6f}" for x in v)
 
     def joint(j: int, depth: int) -> None:
         pad = "\t" * depth
@@ -98,18 +105,18 @@ def joint_order(skeleton) -> list[int]:
     return order
 
 
-def motion_matrix(frames: Frames, order: str = EULER_ORDER) -> np.ndarray:
-    """The MOTION values (F, 3 + 3m): root position (metres), then each joint's angles
-    (degrees) in :func:`joint_order`."""
+def motion_matrix(frames: Frames, order: str = EULER_ORDER, scale: float = 1.0) -> np.ndarray:
+    """The MOTION values (F, 3 + 3m): root position (metres times ``scale``), then each
+    joint's angles (degrees) in :func:`joint_order`."""
     angles = frames.euler_degrees(order)[:, joint_order(frames.skeleton)]  # (F, m, 3)
-    return np.concatenate([frames.poses.root, angles.reshape(len(frames), -1)], axis=1)
+    return np.concatenate([frames.poses.root * scale, angles.reshape(len(frames), -1)], axis=1)
 
 
-def to_text(frames: Frames, order: str = EULER_ORDER) -> str:
-    """The whole BVH file as text."""
-    values = motion_matrix(frames, order)
+def to_text(frames: Frames, order: str = EULER_ORDER, scale: float = 1.0) -> str:
+    """The whole BVH file as text (lengths in metres times ``scale``)."""
+    values = motion_matrix(frames, order, scale)
     body = io.StringIO()
-    body.write(hierarchy(frames.skeleton, order))
+    body.write(hierarchy(frames.skeleton, order, scale))
     body.write("MOTION\n")
     body.write(f"Frames: {len(frames)}\n")
     body.write(f"Frame Time: {frames.frame_time:.7f}\n")
