@@ -622,6 +622,11 @@ class LiveSession:
         return self._recording is not None
 
     @property
+    def writer(self):
+        """The :class:`~puppet.take.TakeWriter` of the take being recorded, or None."""
+        return self._recording.writer if self._recording is not None else None
+
+    @property
     def take(self) -> Path | None:
         """The take being recorded, or None."""
         return self._recording.path if self._recording is not None else None

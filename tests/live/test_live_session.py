@@ -312,12 +312,12 @@ def test_disk_full_while_recording_is_reported_and_nothing_is_lost(tmp_path):
     path = s.start_recording(tmp_path / "full.take.jsonl")
     for _ in range(200):
         s.step()
-    writer = s._recording.writer
+    writer = s.writer
     writer.flush()
     # The disk fills up: from now on every write fails with ENOSPC (/dev/full).
-    saved = os.dup(writer._fd)
+    saved = os.dup(writer.fileno())
     full = os.open("/dev/full", os.O_WRONLY)
-    os.dup2(full, writer._fd)
+    os.dup2(full, writer.fileno())
     for _ in range(300):
         s.step()
     writer.flush()
@@ -326,7 +326,7 @@ def test_disk_full_while_recording_is_reported_and_nothing_is_lost(tmp_path):
     assert s.status().error and "No space left" in s.status().error
     assert s.recording  # the performance goes on
     # Space is freed: everything kept in memory reaches the file.
-    os.dup2(saved, writer._fd)
+    os.dup2(saved, writer.fileno())
     os.close(saved)
     os.close(full)
     s.run()
