@@ -351,11 +351,11 @@ class TakeWriter:
             self.error = None
             return True
 
-    @property
     def fileno(self) -> int:
         """The take file's descriptor (like a file object's; e.g. to watch or test the disk)."""
         return self._fd
 
+    @property
     def pending_bytes(self) -> int:
         """Bytes recorded but not yet handed to the operating system."""
         with self._lock:
