@@ -941,7 +941,9 @@ class TakePlayer:
     -----
     Times are seconds from the take's first sample; the handle is interpolated as
     the exporters do (:meth:`puppet.take.Take.sample_at`: linear, holding across
-    device gaps).
+    device gaps). The pose shown is the take's own (:meth:`puppet.take.Take.poses`,
+    at the recorded sample nearest in time), so key edits made during the take and
+    walking (root motion, stance foot) play back as performed.
     """
 
     def __init__(self, take: Take):
@@ -949,16 +951,47 @@ class TakePlayer:
         self.take = take
         self.t0 = float(take.times[0])
         self.duration = take.duration
+        self._poses = None
+        self._walk = None
 
     def handle_at(self, t: float) -> np.ndarray:
-        """Handle (3,) metres at ``t`` seconds (clamped to the take)."""
+        """Handle (3,) metres, world frame, at ``t`` seconds (clamped to the take)."""
         t = min(max(float(t), 0.0), self.duration)
-        return self.take.sample_at(np.array([self.t0 + t]))[0][0]
+        handle, root = self.take.sample_at(np.array([self.t0 + t]))
+        if root is None:
+            return handle[0]
+        from .walk import to_world_points
+
+        return to_world_points(root[0], handle[0])
+
+    def frame_at(self, t: float):
+        """(world pose, placement [x, z, heading] or None, key rig or None) shown at ``t`` seconds."""
+        if self._poses is None:
+            self._poses = self.take.poses()
+            walk_meta = (self.take.header.get("meta") or {}).get("walk")
+            if walk_meta is not None and self.take.roots is not None:
+                from .walk import walking_rigs
+
+                side = np.zeros(len(self.take), dtype=np.int64)
+                for e in self.take.events:
+                    if e.kind == "stance":
+                        side[e.sample_index:] = 1 if e.data.get("mirror") else 0
+                feet = tuple(walk_meta.get("feet", ("l_ankle", "r_ankle")))
+                self._walk = (side, walking_rigs(self.take.final_rig(), feet))
+        t = min(max(float(t), 0.0), self.duration)
+        i = int(np.clip(np.searchsorted(self.take.times, self.t0 + t), 0, len(self.take) - 1))
+        if i > 0 and (self.take.times[i] - self.t0 - t) > (self.t0 + t - self.take.times[i - 1]):
+            i -= 1
+        pose = self._poses[i]
+        if self._walk is None:
+            return pose, None, None
+        side, key_rigs = self._walk
+        return pose, self.take.roots[i].copy(), key_rigs[side[i]]
 
     @property
     def path(self) -> np.ndarray:
-        """The whole handle path (N, 3), metres."""
-        return self.take.handles
+        """The whole handle path (N, 3), metres, world frame."""
+        return self.take.world_handles()
 
 
 class SessionSource:
@@ -1113,3 +1146,9 @@ class SessionPlayback:
         if self.state == "paused":
             return self.player.handle_at(self._t)
         return None
+
+    def frame(self):
+        """While playing or paused: the take's own (pose, placement, key rig) now, else None."""
+        if self.player is None or self.state not in ("playing", "paused"):
+            return None
+        return self.player.frame_at(self._t)

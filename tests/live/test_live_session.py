@@ -354,3 +354,29 @@ def test_take_keeps_the_mapping_settings_to_rederive_it_from_the_raw_log(tmp_pat
     again = np.array([np.array(mapping.update(smp)) for smp in replay])
     np.testing.assert_allclose(take.handles, again, atol=2e-6)
     assert not np.allclose(take.handles, expected_handles(WAVE_LOG)[1], atol=1e-3)  # the gain mattered
+
+
+def test_window_playback_shows_key_edits_made_during_the_take(tmp_path):
+    from puppet.viewer.editor import Editor
+
+    with _session(WAVE_LOG, tmp_path) as s:
+        path = s.start_recording()
+        for _ in range(600):
+            s.step()
+        handle = s.handle.copy()
+        pose = s.rig.skeleton.rest_pose()
+        s.set_key(pose)  # a rest-pose key at the handle, halfway through
+        s.run()
+    take = Take.load(path)
+    assert any(e.kind == "key_set" for e in take.events)
+    editor = Editor(take.final_rig())  # the window edits the rig as the take left it
+    playback = SessionPlayback(take=take)
+    editor.playback = playback
+    playback.seek(take.times[599] - take.times[0])
+    playback.play()
+    playback.pause()
+    editor.update(0.0)
+    # Before the edit the take's pose is the original rig's, not the edited one's.
+    np.testing.assert_allclose(editor.pose.rotations, take.poses()[599].rotations, atol=1e-12)
+    assert np.abs(editor.pose.rotations - take.final_rig().pose_at(take.handles[599]).rotations).max() > 1e-3
+    assert np.linalg.norm(handle) > 0

@@ -145,3 +145,28 @@ def test_cli_replay_walk_records_root_motion(tmp_path):
     res = subprocess.run([sys.executable, "-m", "puppet", "live", "--device", f"replay:{WAVE_LOG}?speed=0",
                           "--walk", "--rig", "wave", "--headless"], capture_output=True, text=True, timeout=300)
     assert res.returncode == 2 and "walking rig" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_window_playback_of_a_walk_take_shows_it_as_walked(tmp_path):
+    from puppet.live import SessionPlayback
+    from puppet.viewer.editor import Editor
+
+    take = walk.walk_take(walk.demo_walk(3.0, 60.0))
+    path = tmp_path / "dw.take.jsonl"
+    take.save(path)
+    take = Take.load(path)
+    editor = Editor(take.rig)
+    playback = SessionPlayback(take=take)
+    editor.playback = playback
+    playback.play()
+    playback.loop = False
+    poses = take.poses()
+    for _ in range(90):
+        editor.update(1 / 60)  # 1.5 s into the take
+    i = int(np.argmin(np.abs(take.times - take.times[0] - playback.time)))
+    np.testing.assert_allclose(editor.pose.root, poses[i].root, atol=1e-12)
+    assert editor.walking is not None
+    np.testing.assert_allclose(editor.walking[1], take.roots[i], atol=1e-12)
+    # the handle shown is the planted one, in the world
+    np.testing.assert_allclose(editor.handle, take.world_handles()[i], atol=0.05)
+    assert np.linalg.norm(editor.pose.root[[0, 2]]) > 0.5  # the body has walked away from the origin

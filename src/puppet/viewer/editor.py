@@ -367,7 +367,14 @@ class Editor:
         shown = self.playback.update(dt, self.handle)
         if shown is not None:
             self.handle = np.asarray(shown, dtype=np.float64).copy()
-            self.evaluate()
+            # A recorded take knows its own poses (key edits during it, walking); use them.
+            frame = getattr(self.playback, "frame", None)
+            frame = frame() if callable(frame) else None
+            if frame is None:
+                self.evaluate()
+            else:
+                self.pose = frame[0]
+                self.walking = None if frame[1] is None else frame
 
     # -- undo -----------------------------------------------------------------------
     def _snapshot(self) -> _Snapshot:
