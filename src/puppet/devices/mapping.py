@@ -27,6 +27,8 @@ the application (e.g. ``{"orbit": "rz"}``), read from ``mapping.control_values``
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import math
 import re
 
@@ -366,7 +368,7 @@ def unshape(values, dead_zone: float = 0.05, curve: float = 2.0) -> np.ndarray:
 
 
 # -- mappings ------------------------------------------------------------------------------
-class Mapping:
+class Mapping(ABC):
     """Base: ``handle`` (3,), ``update(sample)``, button actions and named controls."""
 
     def __init__(self, centre=(0.0, 1.0, 0.35), buttons: dict | None = None, controls: dict | None = None) -> None:
@@ -395,8 +397,9 @@ class Mapping:
         self.held = frozenset(self.buttons[b] for b in pressed if b in self.buttons)
         self._pressed = pressed
 
-    def update(self, sample: Sample) -> np.ndarray | None:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def update(self, sample: Sample) -> np.ndarray | None:
+        """Feed one sample; the new handle (3,) metres, or None if it did not move it."""
 
 
 class _CapMapping(Mapping):

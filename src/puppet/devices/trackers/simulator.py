@@ -17,6 +17,8 @@ reached an open port, exactly what the host should decode from it
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import fcntl
 import os
 import random
@@ -108,7 +110,7 @@ class Expected:
 
 
 # -- device models: commands in, records out ------------------------------------------
-class _Model:
+class _Model(ABC):
     rate = 100.0
     terminator: bytes | None = None  # commands end in CR (Liberty) or are single bytes
     streams_always = False
@@ -126,8 +128,9 @@ class _Model:
         """Apply one command; returns actions ("point")."""
         return []
 
+    @abstractmethod
     def records(self, t: float, motion) -> list[tuple[bytes, Expected]]:
-        raise NotImplementedError
+        """The bytes the device sends at ``t`` for ``motion``, with what the host must decode."""
 
 
 class FastrakModel(_Model):
