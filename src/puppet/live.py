@@ -64,7 +64,7 @@ import numpy as np
 
 from .errors import PuppetError
 from .take import SUFFIX as TAKE_SUFFIX
-from .take import Take, TakeWriter, next_free_path
+from .take import TakeWriter, next_free_path
 
 #: Seconds between held samples written while a live device is lost.
 HOLD_INTERVAL = 0.1
@@ -457,6 +457,11 @@ class LiveSession:
                 self.perform(action)
 
     # -- the reader thread (window mode) ----------------------------------------------------
+    @property
+    def threaded(self) -> bool:
+        """Whether a reader thread processes samples (:meth:`start_thread`)."""
+        return self._thread is not None
+
     def start_thread(self) -> None:
         """Read and process samples on a thread of their own, at the device's rate.
 
@@ -696,6 +701,9 @@ class LiveSession:
             rec.writer.close()
         except PuppetError as err:
             self.notify(f"{err}; what was written is kept (try `puppet take repair {rec.path}`)")
+        else:
+            if rec.reported_error:  # the last word the performer saw was the error: say it recovered
+                self.notify(f"{rec.path}: writing again, nothing lost")
         self._close_devlog(rec)
         self.takes.append(rec.path)
         self.notify(f"saved {rec.path} ({samples} samples, {rec.last_t:.2f} s)"
@@ -929,226 +937,3 @@ def _reason(err: Exception) -> str:
 # ---------------------------------------------------------------------------------
 # Playing takes back
 # ---------------------------------------------------------------------------------
-class TakePlayer:
-    """A take's handle path as a function of time, for playback and ``puppet replay TAKE``.
-
-    Parameters
-    ----------
-    take : puppet.take.Take
-        At least one sample.
-
-    Notes
-    -----
-    Times are seconds from the take's first sample; the handle is interpolated as
-    the exporters do (:meth:`puppet.take.Take.sample_at`: linear, holding across
-    device gaps). The pose shown is the take's own (:meth:`puppet.take.Take.poses`,
-    at the recorded sample nearest in time), so key edits made during the take and
-    walking (root motion, stance foot) play back as performed.
-    """
-
-    def __init__(self, take: Take):
-        take.require_samples(1, "play")
-        self.take = take
-        self.t0 = float(take.times[0])
-        self.duration = take.duration
-        self._poses = None
-        self._walk = None
-
-    def handle_at(self, t: float) -> np.ndarray:
-        """Handle (3,) metres, world frame, at ``t`` seconds (clamped to the take)."""
-        t = min(max(float(t), 0.0), self.duration)
-        handle, root = self.take.sample_at(np.array([self.t0 + t]))
-        if root is None:
-            return handle[0]
-        from .walk import to_world_points
-
-        return to_world_points(root[0], handle[0])
-
-    def frame_at(self, t: float):
-        """(world pose, placement [x, z, heading] or None, key rig or None) shown at ``t`` seconds."""
-        if self._poses is None:
-            self._poses = self.take.poses()
-            walk_meta = (self.take.header.get("meta") or {}).get("walk")
-            if walk_meta is not None and self.take.roots is not None:
-                from .walk import walking_rigs
-
-                side = np.zeros(len(self.take), dtype=np.int64)
-                for e in self.take.events:
-                    if e.kind == "stance":
-                        side[e.sample_index:] = 1 if e.data.get("mirror") else 0
-                feet = tuple(walk_meta.get("feet", ("l_ankle", "r_ankle")))
-                self._walk = (side, walking_rigs(self.take.final_rig(), feet))
-        t = min(max(float(t), 0.0), self.duration)
-        i = int(np.clip(np.searchsorted(self.take.times, self.t0 + t), 0, len(self.take) - 1))
-        if i > 0 and (self.take.times[i] - self.t0 - t) > (self.t0 + t - self.take.times[i - 1]):
-            i -= 1
-        pose = self._poses[i]
-        if self._walk is None:
-            return pose, None, None
-        side, key_rigs = self._walk
-        return pose, self.take.roots[i].copy(), key_rigs[side[i]]
-
-    @property
-    def path(self) -> np.ndarray:
-        """The whole handle path (N, 3), metres, world frame."""
-        return self.take.world_handles()
-
-
-class SessionSource:
-    """A :class:`puppet.viewer.editor.HandleSource` driven by a :class:`LiveSession`.
-
-    Each ``poll()`` (once per drawn frame) stamps the samples of the previous frame
-    as shown, records key and setting changes the GUI made to the rig, performs the
-    button actions that came in, turns the mapping to the camera (``camera()``
-    returns the viewer's :class:`~puppet.viewer.camera.Camera`, so "push right" is
-    right on screen) and returns the handle (None when it did not move, so mouse
-    drags are not overridden).
-
-    With ``threaded=True`` the session's reader thread processes samples at the
-    device's rate (:meth:`LiveSession.start_thread`); otherwise ``poll`` processes
-    what has arrived since the last frame.
-    """
-
-    def __init__(self, session: LiveSession, camera: Callable[[], object] | None = None, threaded: bool = False):
-        self.session = session
-        self.camera = camera
-        self._last: np.ndarray | None = None
-        if threaded:
-            session.start_thread()
-
-    def poll(self):
-        s = self.session
-        s.frame_shown()
-        if self.camera is not None and hasattr(s.mapping, "camera"):
-            right, up, back = self.camera().basis()
-            with s.lock:
-                s.mapping.camera = np.column_stack([right, up, back])
-        s.sync_rig()
-        if s._thread is None:
-            s.drain()
-        else:
-            s.perform_pending()
-        with s.lock:
-            if s.samples == 0 or (self._last is not None and np.array_equal(self._last, s.handle)):
-                return None
-            self._last = s.handle.copy()
-        return self._last.copy()
-
-    def world(self):
-        """Walking: (world pose, placement [x, z, heading], the stance foot's key set); else None."""
-        s = self.session
-        if s.walk is None:
-            return None
-        with s.lock:
-            w = s.walk.walker
-            return s.pose.copy(), w.root.copy(), w.rigs[w.stance]
-
-    @property
-    def status(self) -> str:
-        return self.session.status().line()
-
-
-class SessionPlayback:
-    """A :class:`puppet.viewer.editor.Playback` whose Record / Stop record real takes.
-
-    Record starts a take in the session (with its raw device log); Stop saves it and
-    loads it for playback; Play / Pause / Seek play the last take (or a take given
-    up front, for ``puppet replay TAKE``) at ``speed``, looping if ``loop``.
-    """
-
-    def __init__(self, session: LiveSession | None = None, take: Take | None = None):
-        self.session = session
-        self.state = "idle"
-        self.loop = True
-        self.speed = 1.0
-        self._t = 0.0
-        self.player: TakePlayer | None = TakePlayer(take) if take is not None and len(take) else None
-        self._live_path: list = []
-
-    @property
-    def time(self) -> float:
-        if self.state == "recording" and self.session is not None:
-            return self.session.take_time()
-        return self._t
-
-    @property
-    def duration(self) -> float:
-        if self.state == "recording":
-            return self.time
-        return self.player.duration if self.player is not None else 0.0
-
-    @property
-    def path(self) -> np.ndarray:
-        if self.state == "recording":
-            return np.array(self._live_path, dtype=np.float64).reshape(-1, 3)
-        if self.player is not None:
-            return self.player.path
-        return np.empty((0, 3))
-
-    def record(self) -> None:
-        if self.session is None:
-            raise PuppetError("no device: recording needs `puppet live --device SPEC`")
-        if not self.session.recording:
-            self.session.start_recording()
-        self._live_path = []
-        self.state = "recording"
-
-    def stop(self) -> None:
-        if self.state == "recording" and self.session is not None:
-            path = self.session.stop_recording()
-            if path is None and self.session.takes:
-                path = self.session.takes[-1]  # stopped by a device button
-            if path is not None:
-                take = Take.load(path)
-                self.player = TakePlayer(take) if len(take) else None
-            self._t = 0.0
-        elif self.state in ("playing", "paused"):
-            self._t = 0.0
-        self.state = "idle"
-
-    def play(self) -> None:
-        if self.player is None:
-            raise PuppetError("nothing recorded yet: press Record, perform, then Stop")
-        if self._t >= self.duration:
-            self._t = 0.0
-        self.state = "playing"
-
-    def pause(self) -> None:
-        if self.state == "playing":
-            self.state = "paused"
-
-    def seek(self, t: float) -> None:
-        self._t = float(np.clip(t, 0.0, self.duration))
-
-    def update(self, dt: float, handle) -> np.ndarray | None:
-        # A device button may have started or stopped the take behind the GUI's back.
-        if self.session is not None:
-            if self.session.recording and self.state != "recording":
-                self._live_path, self.state = [], "recording"
-            elif not self.session.recording and self.state == "recording":
-                self.state = "recording"
-                self.stop()
-        if self.state == "recording":
-            if not self._live_path or np.any(self._live_path[-1] != handle):
-                self._live_path.append(np.array(handle, dtype=np.float64))
-            return None
-        if self.player is None:
-            return None
-        if self.state == "playing":
-            self._t += max(float(dt), 0.0) * self.speed
-            if self._t > self.duration:
-                if self.loop and self.duration > 0:
-                    self._t %= self.duration
-                else:
-                    self._t = self.duration
-                    self.state = "paused"
-            return self.player.handle_at(self._t)
-        if self.state == "paused":
-            return self.player.handle_at(self._t)
-        return None
-
-    def frame(self):
-        """While playing or paused: the take's own (pose, placement, key rig) now, else None."""
-        if self.player is None or self.state not in ("playing", "paused"):
-            return None
-        return self.player.frame_at(self._t)

@@ -12,7 +12,8 @@ from puppet import rigs
 from puppet.devices import open as open_device
 from puppet.devices.devlog import LogReader
 from puppet.errors import PuppetError
-from puppet.live import LatencyLog, LiveSession, SessionPlayback, SessionSource, devlog_path_for, free_take_path
+from puppet.live import LatencyLog, LiveSession, devlog_path_for, free_take_path
+from puppet.live_viewer import SessionPlayback, SessionSource
 from puppet.take import Take
 
 

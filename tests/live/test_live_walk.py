@@ -14,7 +14,8 @@ from puppet import rigs, walk
 from puppet.devices.base import Chunk, Device, DeviceInfo, Parser, Sample, Transport
 from puppet.devices.mapping import AbsoluteMapping
 from puppet.errors import PuppetError
-from puppet.live import LiveSession, SessionSource
+from puppet.live import LiveSession
+from puppet.live_viewer import SessionSource
 from puppet.take import Take
 
 REPO = Path(__file__).resolve().parents[2]
@@ -148,7 +149,7 @@ def test_cli_replay_walk_records_root_motion(tmp_path):
 
 
 def test_window_playback_of_a_walk_take_shows_it_as_walked(tmp_path):
-    from puppet.live import SessionPlayback
+    from puppet.live_viewer import SessionPlayback
     from puppet.viewer.editor import Editor
 
     take = walk.walk_take(walk.demo_walk(3.0, 60.0))

@@ -264,7 +264,7 @@ def summary_lines(session) -> list[str]:
 
 def run_window(rig, session=None, take=None, speed: float = 1.0, loop: bool = True, title="puppet live") -> int:
     """The viewer window with the session as handle source and a take-recording playback."""
-    from ..live import SessionPlayback, SessionSource
+    from ..live_viewer import SessionPlayback, SessionSource
     from ..viewer.editor import Editor
     from ..viewer.window import ViewerWindow
 
@@ -430,7 +430,7 @@ def cmd_replay(args) -> int:
 def _replay_take(args, printer) -> int:
     import numpy as np
 
-    from ..live import TakePlayer
+    from ..live_viewer import TakePlayer
     from ..progress import Progress
     from ..take import Take
 
