@@ -3,7 +3,7 @@
 - ``puppet live --device SPEC [--rig RIG] [--record TAKE] [--headless --duration S]``:
   the device drives the rig at its own rate, in the viewer window, or headless with
   a status line (rate, dropped samples, device state, recording time). Record / Stop
-  with a device button (SpaceMouse button 2 by default), the R key, or the GUI.
+  with a device button (the SpaceMouse right button, 1, by default), the R key, or the GUI.
 - ``puppet replay LOG|TAKE [--rig RIG] [--headless] [--speed S] [--record TAKE]``:
   a device log replayed through the same loop (``--record`` turns it into a take),
   or a take played back.
@@ -47,8 +47,8 @@ def _common(p) -> None:
 def add_live(sub) -> None:
     p = sub.add_parser(
         "live", help="perform live: a device drives the character (record takes)",
-        description="Drive the rig live from a device. Record/Stop: device button (SpaceMouse button 2), "
-                    "R in the window or in a headless terminal; Set key: button 1, S (window) or K (terminal).",
+        description="Drive the rig live from a device. Record/Stop: a device button (SpaceMouse right button, 1), "
+                    "R in the window or in a headless terminal; Set key: left button (0), S (window) or K (terminal).",
     )
     p.add_argument("--device", required=True, metavar="SPEC",
                    help="device spec, e.g. spacemouse, tracker:fastrak:/dev/ttyUSB0, replay:LOG (see puppet devices)")
