@@ -51,6 +51,10 @@ def collect(device, sim, max_time=15.0, on_sample=None):
             quiet_since = quiet_since or time.monotonic()
             if time.monotonic() - quiet_since > 0.3:
                 break
+    # What the tracker had sent while the host was still reading: closing the port
+    # sends a stop command that some trackers (Flock's POINT) answer with one more
+    # record, which the host never reads.
+    sim.read_until = len(sim.sent)
     return got, states
 
 

@@ -82,7 +82,7 @@ def test_live_session_records_and_replays_identically(simulator, port_path, tmp_
     assert header["protocol"] == "liberty" and header["units"] == "cm" and header["station"] == [1, 2]
     replay = devices.open(f"replay:{log_path}?speed=0")
     replayed = list(replay)
-    assert len(replayed) == len(live) == len(sim.sent)
+    assert len(replayed) == len(live) == len(sim.sent[:sim.read_until])
     for a, b in zip(live, replayed):
         np.testing.assert_array_equal(a.position, b.position)
         np.testing.assert_array_equal(a.orientation, b.orientation)

@@ -49,7 +49,7 @@ def test_stream_with_faults_decodes_every_intact_record(collect_samples, exact, 
     device = trackers.open_spec(f"{protocol}:{port_path}", options)
     with device:
         got, _ = collect_samples(device, sim)
-    exact(got, sim.sent)
+    exact(got, sim.sent[:sim.read_until])
     assert sim.fault_count >= 3, "the fault mix should have produced faults"
     stats = device.stats
     assert stats.samples == len(got)
@@ -87,7 +87,7 @@ def test_liberty_timestamps_become_device_time(collect_samples, exact, simulator
     sim = simulator("liberty", limit=60)
     with trackers.open_spec(f"liberty:{port_path}", {}) as device:
         got, _ = collect_samples(device, sim)
-    exact(got, sim.sent)
+    exact(got, sim.sent[:sim.read_until])
     dt = np.diff([s.device_t for s in got])
     assert np.all(dt >= 0) and dt.max() < 0.5
     assert sim.commands[:4] == [b"c\r", b"F1\r", b"U1\r", b"O*,2,7,8,0\r"]
@@ -105,7 +105,7 @@ def test_pulled_cable_recovers_without_losing_received_samples(collect_samples, 
     assert sim.pulls == 1
     assert states[:3] == ["ok", "lost", "ok"], states
     assert port_path in last_error
-    exact(got, sim.sent)
+    exact(got, sim.sent[:sim.read_until])
     assert device.stats.errors == 1 and device.stats.reconnects == 1
     # The record cut by the pull is the one skip.
     assert device.stats.skipped == 1
@@ -124,7 +124,7 @@ def test_switched_off_tracker_is_set_up_again_when_it_returns(collect_samples, e
         last_error = device.last_error
     assert states[:3] == ["ok", "lost", "ok"], states
     assert "no data for 0.5 s" in last_error
-    exact(got, sim.sent)
+    exact(got, sim.sent[:sim.read_until])
     stream = {"fastrak": b"C", "flock": b"@"}[protocol]
     assert sim.commands.count(stream) == 2, "continuous output was asked for again after the power cycle"
     assert device.stats.reconnects == 1 and device.stats.skipped == 0
