@@ -165,7 +165,7 @@ class Rig:
         A key already within 1e-6 m of ``position`` gets the new pose instead (so the
         system never becomes singular).
         """
-        x = self._check_position(position, "position")
+        x = self._check_position(position)
         pose = self._check_pose(pose, "pose")
         i = self._find(x)
         if i is None:
@@ -186,7 +186,7 @@ class Rig:
     def move_key(self, i: int, position) -> None:
         """Move key ``i``; moving it onto another key is refused (ValueError)."""
         i = self._check_index(i)
-        x = self._check_position(position, "position")
+        x = self._check_position(position)
         j = self._find(x)
         if j is not None and j != i:
             raise ValueError(f"move_key: position is within {SAME_KEY_DISTANCE} m of key {j}; remove one first")
@@ -208,7 +208,7 @@ class Rig:
     def nearest_key(self, position) -> int | None:
         if not self._poses:
             return None
-        x = self._check_position(position, "position")
+        x = self._check_position(position)
         return int(np.argmin(np.linalg.norm(self._positions - x, axis=1)))
 
     def _find(self, x: np.ndarray) -> int | None:
@@ -389,12 +389,12 @@ class Rig:
         """
         arr = np.asarray(positions, dtype=np.float64)
         if arr.shape == (3,):
-            return self._fitted()(self._check_position(arr, "position"))
+            return self._fitted()(self._check_position(arr))
         return self._fitted()(self._check_positions(arr))
 
     def weights_at(self, position) -> np.ndarray:
         """Each key's influence at ``position``, shape (n,), summing to 1 (may be < 0)."""
-        x = self._check_position(position, "position")
+        x = self._check_position(position)
         if self._unit_model is None:
             model = self._fitted()
             n = len(self._poses)
@@ -414,16 +414,12 @@ class Rig:
 
     # -- validation ----------------------------------------------------------------------
     @staticmethod
-    def _check_position(position, name: str) -> np.ndarray:
-        try:
-            x = np.asarray(position, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name}: must be 3 numbers (x, y, z in metres)") from None
-        if x.shape != (3,):
-            raise ValueError(f"{name}: must have shape (3,), got {x.shape}")
+    def _check_position(position) -> np.ndarray:
+        """:func:`_vec3` plus the finiteness check the kernels otherwise do themselves."""
+        x = _vec3(position)
         if not np.isfinite(x).all():
-            raise ValueError(f"{name}: must be finite, got {x.tolist()}")
-        return np.ascontiguousarray(x)
+            raise ValueError(f"position: must be finite, got {x.tolist()}")
+        return x
 
     @staticmethod
     def _check_positions(positions) -> np.ndarray:
