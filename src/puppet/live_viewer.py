@@ -17,6 +17,7 @@ import numpy as np
 from .errors import PuppetError
 from .live import LiveSession
 from .take import Take
+from .viewer.editor import PlaybackClock
 
 
 class TakePlayer:
@@ -62,12 +63,8 @@ class TakePlayer:
             if walk_meta is not None and self.take.roots is not None:
                 from .walk import walking_rigs
 
-                side = np.zeros(len(self.take), dtype=np.int64)
-                for e in self.take.events:
-                    if e.kind == "stance":
-                        side[e.sample_index:] = 1 if e.data.get("mirror") else 0
                 feet = tuple(walk_meta.get("feet", ("l_ankle", "r_ankle")))
-                self._walk = (side, walking_rigs(self.take.final_rig(), feet))
+                self._walk = (self.take.stance_sides(), walking_rigs(self.take.final_rig(), feet))
         t = min(max(float(t), 0.0), self.duration)
         i = int(np.clip(np.searchsorted(self.take.times, self.t0 + t), 0, len(self.take) - 1))
         if i > 0 and (self.take.times[i] - self.t0 - t) > (self.t0 + t - self.take.times[i - 1]):
@@ -138,7 +135,7 @@ class SessionSource:
         return self.session.status().line()
 
 
-class SessionPlayback:
+class SessionPlayback(PlaybackClock):
     """A :class:`puppet.viewer.editor.Playback` whose Record / Stop record real takes.
 
     Record starts a take in the session (with its raw device log); Stop saves it and
@@ -147,11 +144,8 @@ class SessionPlayback:
     """
 
     def __init__(self, session: LiveSession | None = None, take: Take | None = None):
+        super().__init__()
         self.session = session
-        self.state = "idle"
-        self.loop = True
-        self.speed = 1.0
-        self._t = 0.0
         self.player: TakePlayer | None = TakePlayer(take) if take is not None and len(take) else None
         self._live_path: list = []
 
@@ -199,16 +193,7 @@ class SessionPlayback:
     def play(self) -> None:
         if self.player is None:
             raise PuppetError("nothing recorded yet: press Record, perform, then Stop")
-        if self._t >= self.duration:
-            self._t = 0.0
-        self.state = "playing"
-
-    def pause(self) -> None:
-        if self.state == "playing":
-            self.state = "paused"
-
-    def seek(self, t: float) -> None:
-        self._t = float(np.clip(t, 0.0, self.duration))
+        self._play()
 
     def update(self, dt: float, handle) -> np.ndarray | None:
         # A device button may have started or stopped the take behind the GUI's back.
@@ -225,13 +210,7 @@ class SessionPlayback:
         if self.player is None:
             return None
         if self.state == "playing":
-            self._t += max(float(dt), 0.0) * self.speed
-            if self._t > self.duration:
-                if self.loop and self.duration > 0:
-                    self._t %= self.duration
-                else:
-                    self._t = self.duration
-                    self.state = "paused"
+            self._advance(dt)
             return self.player.handle_at(self._t)
         if self.state == "paused":
             return self.player.handle_at(self._t)

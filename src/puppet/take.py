@@ -709,7 +709,7 @@ class Take:
         n = len(times)
         walk_meta = (self.header.get("meta") or {}).get("walk")
         if walk_meta is not None:
-            root, rotations = self._walk_poses(rig, walk_meta, handles, bounds_of, n)
+            root, rotations = self._walk_poses(rig, walk_meta, handles, None if fps is None else times, n)
             if progress is not None:
                 progress(n, n)
             return self._placed(root, rotations, roots)
@@ -748,7 +748,24 @@ class Take:
             raise PuppetError(f"{self.source}: no frames to evaluate")
         return self._placed(root, rotations, roots)
 
-    def _walk_poses(self, rig, walk_meta: dict, handles, bounds_of, n: int):
+    def stance_sides(self, times=None) -> np.ndarray:
+        """Walking: which foot's key set drives each sample (or each of ``times``), shape (n,).
+
+        0 = the rig's own (first) foot, 1 = the mirrored set, from the ``stance`` events
+        (:func:`puppet.walk.walk_take`); all 0 for a take without them.
+        """
+        if times is None:
+            n, bounds_of = len(self), (lambda e: e.sample_index)
+        else:
+            times = np.asarray(times, dtype=np.float64)
+            n, bounds_of = len(times), (lambda e: int(np.searchsorted(times, e.t, side="left")))
+        side = np.zeros(n, dtype=np.int64)
+        for e in self.events:
+            if e.kind == "stance":
+                side[min(max(bounds_of(e), 0), n):] = 1 if e.data.get("mirror") else 0
+        return side
+
+    def _walk_poses(self, rig, walk_meta: dict, handles, times, n: int):
         """Local poses of a walk take: each frame uses the key set of the foot then in stance.
 
         A ``stance`` event (written by :func:`puppet.walk.walk_take`) hands the planted
@@ -758,10 +775,7 @@ class Take:
 
         base = rig if rig is not None else self._embedded_rig()
         rigs = walking_rigs(base, tuple(walk_meta.get("feet", ("l_ankle", "r_ankle"))))
-        side = np.zeros(n, dtype=np.int64)
-        for e in self.events:
-            if e.kind == "stance":
-                side[min(max(bounds_of(e), 0), n):] = 1 if e.data.get("mirror") else 0
+        side = self.stance_sides(times)
         m = len(base.skeleton)
         root = np.empty((n, 3))
         rotations = np.empty((n, m, 3, 3))

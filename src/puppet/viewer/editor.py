@@ -104,11 +104,11 @@ class Playback(Protocol):
     def update(self, dt: float, handle: np.ndarray) -> np.ndarray | None: ...
 
 
-class PathRecorder:
-    """In-memory recording and replay of the handle's path (the built-in :class:`Playback`).
+class PlaybackClock:
+    """The time line every :class:`Playback` shares: state, loop, speed, play/pause/seek.
 
-    Recording appends ``(t, handle)`` once per frame; playing interpolates the
-    handle linearly between samples at ``speed`` × real time.
+    Subclasses give ``duration`` and say what playing shows; :meth:`_advance` moves
+    the time while playing (looping or stopping at the end).
     """
 
     def __init__(self):
@@ -116,12 +116,50 @@ class PathRecorder:
         self.loop = True
         self.speed = 1.0
         self._t = 0.0
-        self._times: list[float] = []
-        self._points: list[np.ndarray] = []
 
     @property
     def time(self) -> float:
         return self._t
+
+    @property
+    def duration(self) -> float:  # pragma: no cover - subclasses say
+        return 0.0
+
+    def _play(self) -> None:
+        """Start playing (from the start again if at the end)."""
+        if self._t >= self.duration:
+            self._t = 0.0
+        self.state = "playing"
+
+    def pause(self) -> None:
+        if self.state == "playing":
+            self.state = "paused"
+
+    def seek(self, t: float) -> None:
+        self._t = float(np.clip(t, 0.0, self.duration))
+
+    def _advance(self, dt: float) -> None:
+        """While playing: ``dt`` seconds × ``speed`` on, wrapping if ``loop``, else pausing at the end."""
+        self._t += max(float(dt), 0.0) * self.speed
+        if self._t > self.duration:
+            if self.loop and self.duration > 0:
+                self._t %= self.duration
+            else:
+                self._t = self.duration
+                self.state = "paused"
+
+
+class PathRecorder(PlaybackClock):
+    """In-memory recording and replay of the handle's path (the built-in :class:`Playback`).
+
+    Recording appends ``(t, handle)`` once per frame; playing interpolates the
+    handle linearly between samples at ``speed`` × real time.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._times: list[float] = []
+        self._points: list[np.ndarray] = []
 
     @property
     def duration(self) -> float:
@@ -147,17 +185,11 @@ class PathRecorder:
     def play(self) -> None:
         if not self._times:
             raise PuppetError("nothing recorded yet: press Record, move the handle, then Stop")
-        if self._t >= self.duration:
-            self._t = 0.0
-        self.state = "playing"
-
-    def pause(self) -> None:
-        if self.state == "playing":
-            self.state = "paused"
+        self._play()
 
     def seek(self, t: float) -> None:
         """Jump to ``t`` seconds; scrubbing a stopped recording shows it (paused)."""
-        self._t = float(np.clip(t, 0.0, self.duration))
+        super().seek(t)
         if self.state == "idle" and self._times:
             self.state = "paused"
 
@@ -176,13 +208,7 @@ class PathRecorder:
             self._points.append(np.array(handle, dtype=np.float64))
             return None
         if self.state == "playing":
-            self._t += max(float(dt), 0.0) * self.speed
-            if self._t > self.duration:
-                if self.loop and self.duration > 0:
-                    self._t %= self.duration
-                else:
-                    self._t = self.duration
-                    self.state = "paused"
+            self._advance(dt)
             return self.sample(self._t)
         if self.state == "paused" and self._times:
             return self.sample(self._t)
