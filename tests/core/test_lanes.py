@@ -1,10 +1,15 @@
-"""SIMD lanes give every matrix exactly what the one-matrix-at-a-time kernel gave it.
+"""SIMD lanes give every matrix exactly what the one-matrix-at-a-time kernel gives it.
 
 The orthonormalization runs LANES matrices side by side and freezes each lane when it
-converges; these tests hold it to the serial kernel (``serial_paper``, an operation-for-
-operation transliteration of it) on every kind of matrix the property tests make, in
-every lane position, and the whole handle → pose pipeline to 1e-12 on random rigs.
+converges; these tests hold it to the serial kernel (``serial_paper.paper``, an
+operation-for-operation transliteration of it, fused multiply-adds included) on every
+kind of matrix the property tests make, in every lane position, and the whole handle →
+pose pipeline to 1e-12 on random rigs. The fused multiply-adds keep results within
+1e-12 of the kernel before them (``serial_paper.paper_unfused``) and every matrix's
+iterations the same.
 """
+
+import platform
 
 import numpy as np
 import pytest
@@ -46,9 +51,9 @@ def matrices(rng) -> np.ndarray:
     return mats[rng.permutation(len(mats))]
 
 
-def serial(m):
+def serial(m, paper=serial_paper.paper):
     """The serial kernel's (result, converged), its polar fallback included."""
-    out, converged = serial_paper.paper(m)
+    out, converged, _ = paper(m)
     if out is None:
         out = orthonormalize(m, "polar")
     return out, converged
@@ -94,7 +99,7 @@ def test_the_iteration_count_varies_within_one_batch(rng):
     np.testing.assert_array_equal(orthonormalize(mats, "paper"), np.array([serial(m)[0] for m in mats]))
 
 
-def expected_pipeline(rig, xs):
+def expected_pipeline(rig, xs, paper=serial_paper.paper):
     """World transforms and per-joint convergence from the channels, the serial kernel and plain FK."""
     sk = rig.skeleton
     m = len(sk)
@@ -104,7 +109,7 @@ def expected_pipeline(rig, xs):
         rots = vals[3:].reshape(m, 3, 3).copy()
         if rig.orthonormalize == "paper":
             for j in range(m):
-                rots[j], ok[i, j] = serial(rots[j])
+                rots[j], ok[i, j] = serial(rots[j], paper)
         worlds.append(reference.world(sk.parents, sk.offsets, vals[:3], rots))
     return np.array(worlds), ok, channels
 
@@ -137,6 +142,76 @@ def test_batch_and_single_match_the_serial_pipeline(seed, m, n, layout, kernel, 
         single = rig.pose_at(xs[i])
         np.testing.assert_array_equal(single.rotations, poses.rotations[i])
         assert rig.unconverged == tuple(rig.skeleton.joints[j] for j in np.flatnonzero(~ok[i]))
+
+
+def test_the_oracles_fused_multiply_add_rounds_once():
+    a = 1.0 + 2.0**-30
+    # a² = 1 + 2⁻²⁹ + 2⁻⁶⁰: the last term is lost when the product is rounded first.
+    assert a * a - (1.0 + 2.0**-29) == 0.0
+    assert serial_paper.fma(a, a, -(1.0 + 2.0**-29)) == 2.0**-60
+
+
+def conditioning(m) -> float:
+    """Smallest over largest singular value of m's normalized columns (0 if degenerate)."""
+    with np.errstate(all="ignore"):
+        cols = m / np.linalg.norm(m, axis=0)
+        if not np.isfinite(cols).all():
+            return 0.0
+        sv = np.linalg.svd(cols, compute_uv=False)
+        ratio = float(sv[-1] / sv[0])
+    return ratio if np.isfinite(ratio) else 0.0
+
+
+def test_fused_multiply_adds_keep_the_unfused_kernels_iterations_and_results(rng):
+    mats = np.concatenate([matrices(rng) for _ in range(3)])
+    out, ok = orthonormalize(mats, "paper", return_converged=True)
+    changed = 0
+    for i, m in enumerate(mats):
+        fused, fused_ok, fused_steps = serial_paper.paper(m)
+        unfused, unfused_ok, unfused_steps = serial_paper.paper_unfused(m)
+        # Same outcome after the same steps: converged, ran out of steps, or fell back to polar.
+        assert (fused is None) == (unfused is None) and fused_ok == unfused_ok == ok[i], f"matrix {i}"
+        assert fused_steps == unfused_steps, f"matrix {i}"
+        if unfused is None:
+            continue
+        changed += bool((fused != unfused).any())
+        # Nearly parallel columns make the iteration itself amplify a rounding of the input
+        # (1e-10 apart at conditioning 2e-6); everywhere else the two agree to 1e-12.
+        if conditioning(m) >= 1e-3:
+            np.testing.assert_allclose(out[i], unfused, rtol=0, atol=1e-12, err_msg=f"matrix {i}")
+    assert changed > 100  # the kernel really fuses (else this test would prove nothing)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    m=st.integers(1, 20),
+    n=st.integers(0, 12),
+    layout=st.sampled_from(["spread", "line", "plane", "near-plane"]),
+    kernel=st.sampled_from(["linear", "cubic"]),
+    count=st.integers(1, 40),
+)
+def test_the_pipeline_stays_within_1e_12_of_the_unfused_kernel(seed, m, n, layout, kernel, count):
+    """The issue's bound: random rigs, degenerate key sets, far handles (joints that do not converge)."""
+    rng = np.random.default_rng(seed)
+    rig = random_rig(rng, m=m, n=n, layout=layout, kernel=kernel)
+    xs = rng.uniform(-1, 1, size=(count, 3)) * 10.0 ** rng.uniform(0, 1.5, size=(count, 1))
+    want, ok, _ = expected_pipeline(rig, xs, serial_paper.paper_unfused)
+    scale = max(1.0, float(np.abs(want).max()))
+    worlds = rig.worlds_at(xs)
+    assert np.abs(worlds - want).max() <= 1e-12 * scale
+    assert rig.unconverged == tuple(rig.skeleton.joints[j] for j in np.flatnonzero(~ok.all(axis=0)))
+    for i in (0, count - 1):
+        assert np.abs(rig.world_at(xs[i]) - want[i]).max() <= 1e-12 * scale
+
+
+def test_the_lanes_compile_to_vector_and_fused_instructions_where_the_machine_has_them():
+    """What ``puppet bench`` reports as the kernel's instruction set, read from its assembly."""
+    isa = _kernels.vector_isa()
+    if platform.machine().lower() in ("x86_64", "amd64"):
+        assert isa["width_bits"] >= 128, isa  # SSE2 at least: the lanes are vectorized
+    if "fma" in isa["features"].split(", "):
+        assert isa["fma"] and "+ FMA" in isa["isa"], isa
 
 
 def test_lane_width_is_what_the_scratch_layout_assumes():

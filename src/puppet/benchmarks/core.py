@@ -213,7 +213,7 @@ def run(quick: bool = False, cold: bool = False) -> dict:
     ]
     js.update(batch_poses_per_s=n_batch / t_out, batch_alloc_poses_per_s=n_batch / t_new,
               batch_us_per_pose_one_core=t_one / n_batch * 1e6, kernel_isa=isa["isa"],
-              kernel_vector_bits=isa["width_bits"], kernel_target_cpu=isa["cpu"])
+              kernel_vector_bits=isa["width_bits"], kernel_fma=isa["fma"], kernel_target_cpu=isa["cpu"])
 
     r64 = fit_time(n=64)
     r1024 = fit_time(n=1024, repeat=3 if quick else 7)

@@ -216,6 +216,18 @@ _IDENTITY = np.eye(3).ravel()
 
 
 @_jit
+def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
+    """a·b with fused multiply-adds: a₂b₂ + (a₁b₁ + a₀b₀), two roundings fewer than plain."""
+    return _fma(a2, b2, _fma(a1, b1, a0 * b0))
+
+
+@_jit
+def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """a × b, each component one product rounded and one fused multiply-add (a₁b₂ − a₂b₁, ...)."""
+    return _fma(a1, b2, -(a2 * b1)), _fma(a2, b0, -(a0 * b2)), _fma(a0, b1, -(a1 * b0))
+
+
+@_jit
 def _paper_lanes(w: Floats) -> int:
     """The paper's iteration on ``w``'s LANES input matrices into its result rows.
 
@@ -225,6 +237,13 @@ def _paper_lanes(w: Floats) -> int:
     collapsed column, a reflection) still need the polar fallback (see
     :func:`orthonormalize_lanes`). Returns the number of steps the lanes took together
     (the most any one lane needed).
+
+    Dot products, cross products and the updates are fused multiply-adds
+    (:func:`_dot3`, :func:`_cross3`, :data:`_fma`), written out so that every lane and
+    every caller rounds alike (LLVM's own contraction would choose per loop shape): fewer
+    instructions than separate multiplies and adds (the loop is bound by instruction
+    throughput on AVX2 machines), and results within 1e-12 of the unfused iteration
+    wherever the columns are not nearly parallel (tests/core/test_lanes.py).
     """
     more = 0
     steps = 0
@@ -239,9 +258,9 @@ def _paper_lanes(w: Floats) -> int:
         x0, x1, x2 = w[ln] * s, w[3 * LANES + ln] * s, w[6 * LANES + ln] * s
         y0, y1, y2 = w[LANES + ln] * s, w[4 * LANES + ln] * s, w[7 * LANES + ln] * s
         z0, z1, z2 = w[2 * LANES + ln] * s, w[5 * LANES + ln] * s, w[8 * LANES + ln] * s
-        nx = math.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
-        ny = math.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
-        nz = math.sqrt(z0 * z0 + z1 * z1 + z2 * z2)
+        nx = math.sqrt(_dot3(x0, x1, x2, x0, x1, x2))
+        ny = math.sqrt(_dot3(y0, y1, y2, y0, y1, y2))
+        nz = math.sqrt(_dot3(z0, z1, z2, z0, z1, z2))
         good = fine & (nx > DEGENERATE) & (ny > DEGENERATE) & (nz > DEGENERATE)
         ix, iy, iz = 1.0 / nx, 1.0 / ny, 1.0 / nz
         x0, x1, x2 = x0 * ix, x1 * ix, x2 * ix
@@ -251,10 +270,10 @@ def _paper_lanes(w: Floats) -> int:
         w[_OUT + LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 7 * LANES + ln] = y0, y1, y2
         w[_OUT + 2 * LANES + ln], w[_OUT + 5 * LANES + ln], w[_OUT + 8 * LANES + ln] = z0, z1, z2
         # The stopping rule, checked on every state the lane reaches.
-        xy = x0 * y0 + x1 * y1 + x2 * y2
-        yz = y0 * z0 + y1 * z1 + y2 * z2
-        zx = z0 * x0 + z1 * x1 + z2 * x2
-        conv = xy * xy + yz * yz + zx * zx < PAPER_TOLERANCE
+        xy = _dot3(x0, x1, x2, y0, y1, y2)
+        yz = _dot3(y0, y1, y2, z0, z1, z2)
+        zx = _dot3(z0, z1, z2, x0, x1, x2)
+        conv = _fma(zx, zx, _fma(yz, yz, xy * xy)) < PAPER_TOLERANCE
         going = good & ~conv
         # Flags as arithmetic on 0/1, not branches: a branch per lane keeps LLVM from
         # vectorizing the loop (or turns the store into a slow masked store).
@@ -272,30 +291,30 @@ def _paper_lanes(w: Floats) -> int:
             y0, y1, y2 = w[_OUT + LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 7 * LANES + ln]
             z0, z1, z2 = w[_OUT + 2 * LANES + ln], w[_OUT + 5 * LANES + ln], w[_OUT + 8 * LANES + ln]
             # u = y × z, v = z × x, w = x × y, each normalized.
-            u0, u1, u2 = y1 * z2 - y2 * z1, y2 * z0 - y0 * z2, y0 * z1 - y1 * z0
-            v0, v1, v2 = z1 * x2 - z2 * x1, z2 * x0 - z0 * x2, z0 * x1 - z1 * x0
-            w0, w1, w2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-            nu = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
-            nv = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-            nw = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+            u0, u1, u2 = _cross3(y0, y1, y2, z0, z1, z2)
+            v0, v1, v2 = _cross3(z0, z1, z2, x0, x1, x2)
+            w0, w1, w2 = _cross3(x0, x1, x2, y0, y1, y2)
+            nu = math.sqrt(_dot3(u0, u1, u2, u0, u1, u2))
+            nv = math.sqrt(_dot3(v0, v1, v2, v0, v1, v2))
+            nw = math.sqrt(_dot3(w0, w1, w2, w0, w1, w2))
             # x = (x + u)/2, ... normalized (the halving cancels in the normalization).
             iu, iv, iw = 1.0 / nu, 1.0 / nv, 1.0 / nw
-            p0, p1, p2 = x0 + u0 * iu, x1 + u1 * iu, x2 + u2 * iu
-            q0, q1, q2 = y0 + v0 * iv, y1 + v1 * iv, y2 + v2 * iv
-            r0, r1, r2 = z0 + w0 * iw, z1 + w1 * iw, z2 + w2 * iw
-            nx = math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
-            ny = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
-            nz = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+            p0, p1, p2 = _fma(u0, iu, x0), _fma(u1, iu, x1), _fma(u2, iu, x2)
+            q0, q1, q2 = _fma(v0, iv, y0), _fma(v1, iv, y1), _fma(v2, iv, y2)
+            r0, r1, r2 = _fma(w0, iw, z0), _fma(w1, iw, z1), _fma(w2, iw, z2)
+            nx = math.sqrt(_dot3(p0, p1, p2, p0, p1, p2))
+            ny = math.sqrt(_dot3(q0, q1, q2, q0, q1, q2))
+            nz = math.sqrt(_dot3(r0, r1, r2, r0, r1, r2))
             ix, iy, iz = 1.0 / nx, 1.0 / ny, 1.0 / nz
             p0, p1, p2 = p0 * ix, p1 * ix, p2 * ix
             q0, q1, q2 = q0 * iy, q1 * iy, q2 * iy
             r0, r1, r2 = r0 * iz, r1 * iz, r2 * iz
             fine = ((nu > DEGENERATE) & (nv > DEGENERATE) & (nw > DEGENERATE)
                     & (nx > DEGENERATE) & (ny > DEGENERATE) & (nz > DEGENERATE))
-            xy = p0 * q0 + p1 * q1 + p2 * q2
-            yz = q0 * r0 + q1 * r1 + q2 * r2
-            zx = r0 * p0 + r1 * p1 + r2 * p2
-            conv = xy * xy + yz * yz + zx * zx < PAPER_TOLERANCE
+            xy = _dot3(p0, p1, p2, q0, q1, q2)
+            yz = _dot3(q0, q1, q2, r0, r1, r2)
+            zx = _dot3(r0, r1, r2, p0, p1, p2)
+            conv = _fma(zx, zx, _fma(yz, yz, xy * xy)) < PAPER_TOLERANCE
             active = w[_ACTIVE + ln] > 0.0
             step = active & fine
             going = step & ~conv
@@ -322,8 +341,8 @@ def _paper_lanes(w: Floats) -> int:
         x0, x1, x2 = w[_OUT + ln], w[_OUT + 3 * LANES + ln], w[_OUT + 6 * LANES + ln]
         y0, y1, y2 = w[_OUT + LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 7 * LANES + ln]
         z0, z1, z2 = w[_OUT + 2 * LANES + ln], w[_OUT + 5 * LANES + ln], w[_OUT + 8 * LANES + ln]
-        w0, w1, w2 = x1 * y2 - x2 * y1, x2 * y0 - x0 * y2, x0 * y1 - x1 * y0
-        flipped = w0 * z0 + w1 * z1 + w2 * z2 <= 0.0
+        w0, w1, w2 = _cross3(x0, x1, x2, y0, y1, y2)
+        flipped = _dot3(w0, w1, w2, z0, z1, z2) <= 0.0
         # min, not "−1 if flipped else unchanged": LLVM would make that a branch per lane.
         w[_STATUS + ln] = min(w[_STATUS + ln], -1.0 if flipped else 1.0)
     return steps
@@ -1011,8 +1030,10 @@ def vector_isa() -> dict[str, Any]:
     """Which vector instructions the lane iteration compiled to on this machine.
 
     Compiles an uncached copy of the iteration (the cached one carries no assembly;
-    about a second) and reads its square roots and divisions: ``{"isa": "AVX-512 …",
-    "width_bits": 256, "cpu": LLVM's name for the host, "features": "avx512f, …"}``.
+    about a second) and reads its square roots and divisions (the vector width) and
+    its fused multiply-adds: ``{"isa": "AVX2 + FMA (256-bit ymm)", "width_bits": 256,
+    "fma": True, "cpu": LLVM's name for the host, "features": "avx2, fma, …"}``. Without
+    an FMA unit LLVM calls the C library's ``fma`` instead (same results, slower).
     """
     import re
 
@@ -1033,9 +1054,12 @@ def vector_isa() -> dict[str, Any]:
         isa, width = "SSE2/AVX (128-bit xmm)", 128
     else:
         isa, width = "scalar (not vectorized)", 64
+    fused = bool(re.search(r"\bvfn?m(?:add|sub)\d{3}[ps]d\b", asm))
+    if fused:
+        isa = isa.replace(" (", " + FMA (", 1)
     # What numba compiles for: the host unless NUMBA_CPU_NAME / NUMBA_CPU_FEATURES say otherwise.
     config = cast(Any, nb.config)
     cpu = config.CPU_NAME or llvm.get_host_cpu_name()
     flags = config.CPU_FEATURES or llvm.get_host_cpu_features().flatten()
     features = [f for f in ("avx2", "fma", "avx512f", "avx512vl") if f"+{f}" in flags.split(",")]
-    return {"isa": isa, "width_bits": width, "cpu": cpu, "features": ", ".join(features)}
+    return {"isa": isa, "width_bits": width, "fma": fused, "cpu": cpu, "features": ", ".join(features)}
