@@ -1,4 +1,5 @@
-"""Shared helpers for the live-session tests: the shipped logs and a transport that gets unplugged."""
+"""Shared helpers for the live-session tests: the shipped logs, a transport that gets unplugged, and the two-layer
+wave rig with the loop that steps a layered session (the fixtures are in ``conftest.py``)."""
 
 from __future__ import annotations
 
@@ -13,8 +14,14 @@ from puppet.devices import registry
 from puppet.devices.base import Chunk, Device, DeviceInfo, Transport
 from puppet.devices.config import DEFAULTS
 from puppet.devices.devlog import LogReader
+from puppet.layers import LayeredRig
+from puppet.rigs import load as load_rig
 
 REPO = Path(__file__).resolve().parents[2]
+#: The joints of the arm layer of :func:`layered_wave` (the body layer holds every other joint).
+ARM = ("r_shoulder", "r_elbow", "r_wrist")
+#: Raw tracker positions in, handles out: no filter, identity calibration (the defaults otherwise).
+TRACKER_CONFIG = {"tracker": {"filter": {"enabled": False}}}
 WAVE_LOG = REPO / "devices" / "spacemouse" / "spacenavigator-wave.jsonl"
 REACH_LOG = REPO / "devices" / "spacemouse" / "wireless-reach.jsonl.gz"
 
@@ -108,3 +115,25 @@ def unpluggable_spacemouse(log, lose_after: int, lost_for: float, **kw) -> tuple
     device = Device(info, transport, parser, retry_interval=0.05)
     device.open()
     return device, transport
+
+
+def layered_wave(sources=("station=1", "station=2")):
+    """The wave rig as two layers, ``body`` (every joint but :data:`ARM`) and ``arm``, bound to ``sources``.
+
+    Both hold the wave rig's keys with their handle positions halved (so a FASTRAK's positions reach them).
+    """
+    wave = load_rig("wave")
+    lr = LayeredRig(wave.skeleton)
+    body = lr.add_layer("body", [j for j in wave.skeleton.joints if j not in ARM], source=sources[0])
+    arm = lr.add_layer("arm", ARM, source=sources[1])
+    for layer in (body, arm):
+        for key in wave.keys:
+            layer.rig.set_key(key.position * 0.5, key.pose)
+    return lr
+
+
+def run_until(session, until, max_time=10.0) -> None:
+    """Step a layered ``session`` until ``until()`` is true or ``max_time`` seconds have passed."""
+    deadline = time.monotonic() + max_time
+    while not until() and time.monotonic() < deadline:
+        session.step(0.01)

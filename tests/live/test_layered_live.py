@@ -10,58 +10,21 @@ import time
 import numpy as np
 import pytest
 
+from live.helpers_live import ARM, TRACKER_CONFIG, layered_wave, run_until
 from puppet import devices
-from puppet.devices.trackers.simulator import Simulator
-from puppet.layers import LayeredRig, LayerError
-from puppet.rigs import load as load_rig
+from puppet.layers import LayerError
 from puppet.session.layered import LayeredSession
-
-ARM = ("r_shoulder", "r_elbow", "r_wrist")
-#: Raw positions in, handles out: no filter, identity calibration (the defaults otherwise).
-CONFIG = {"tracker": {"filter": {"enabled": False}}}
-
-
-def _layered(sources=("station=1", "station=2")):
-    wave = load_rig("wave")
-    lr = LayeredRig(wave.skeleton)
-    body = lr.add_layer("body", [j for j in wave.skeleton.joints if j not in ARM], source=sources[0])
-    arm = lr.add_layer("arm", ARM, source=sources[1])
-    for layer in (body, arm):
-        for key in wave.keys:
-            layer.rig.set_key(key.position * 0.5, key.pose)
-    return lr
-
-
-@pytest.fixture
-def sims(tmp_path):
-    made = []
-
-    def make(name="ttyTRK0", **kw):
-        sim = Simulator("fastrak", str(tmp_path / name), **kw)
-        sim.start()
-        made.append(sim)
-        return sim
-
-    yield make
-    for sim in made:
-        sim.stop()
-
-
-def _run(session, until, max_time=10.0):
-    deadline = time.monotonic() + max_time
-    while not until() and time.monotonic() < deadline:
-        session.step(0.01)
 
 
 def test_two_stations_drive_two_layers(sims, tmp_path):
     sim = sims(stations=(1, 2), limit=120)
-    lr = _layered()
+    lr = layered_wave()
     device = devices.open(f"tracker:fastrak:{sim.path}")
     frames = []
-    session = LayeredSession([device], lr, CONFIG)
+    session = LayeredSession([device], lr, TRACKER_CONFIG)
     session.add_listener(frames.append)
     try:
-        _run(session, lambda: len(frames) >= 60)
+        run_until(session, lambda: len(frames) >= 60)
     finally:
         session.close()
     assert len(frames) >= 60
@@ -98,19 +61,19 @@ def test_two_stations_drive_two_layers(sims, tmp_path):
 def test_a_lost_device_holds_its_layer_while_the_other_goes_on(sims):
     a = sims("ttyA", stations=(1,))
     b = sims("ttyB", stations=(1,))
-    lr = _layered(("device=1", "device=2"))
+    lr = layered_wave(("device=1", "device=2"))
     devs = [devices.open(f"tracker:fastrak:{a.path}"), devices.open(f"tracker:fastrak:{b.path}")]
     frames = []
-    session = LayeredSession(devs, lr, CONFIG)
+    session = LayeredSession(devs, lr, TRACKER_CONFIG)
     session.add_listener(frames.append)
     try:
-        _run(session, lambda: len(frames) >= 20)
+        run_until(session, lambda: len(frames) >= 20)
         b.pull_after(0, down=1.5)
-        _run(session, lambda: session.lost[1])
+        run_until(session, lambda: session.lost[1])
         assert session.lost[1] and not session.lost[0]
         held = session.handles[1].copy()
         n = len(frames)
-        _run(session, lambda: len(frames) >= n + 40, max_time=1.0)
+        run_until(session, lambda: len(frames) >= n + 40, max_time=1.0)
         during = frames[n:]
         if session.lost[1]:
             assert during and all(f.layer == "body" for f in during)
@@ -126,7 +89,7 @@ def test_a_station_the_device_lacks_names_the_layer(sims):
     device = devices.open(f"tracker:fastrak:{sim.path}")
     try:
         with pytest.raises(LayerError) as err:  # a FASTRAK has four stations
-            LayeredSession([device], _layered(("station=1", "station=5")), CONFIG)
+            LayeredSession([device], layered_wave(("station=1", "station=5")), TRACKER_CONFIG)
     finally:
         device.close()
     text = str(err.value)
@@ -138,7 +101,7 @@ def test_a_second_device_that_was_not_given(sims):
     device = devices.open(f"tracker:fastrak:{sim.path}")
     try:
         with pytest.raises(LayerError, match=r"layer 'arm'.*needs device 2 but 1 --device given"):
-            LayeredSession([device], _layered(("", "device=2")), CONFIG)
+            LayeredSession([device], layered_wave(("", "device=2")), TRACKER_CONFIG)
     finally:
         device.close()
 
@@ -147,7 +110,7 @@ def test_a_second_device_that_was_not_given(sims):
 def test_cli_two_stations_and_bad_station_exit_2(sims, tmp_path):
     sim = sims(stations=(1, 2), limit=2000)
     rig = tmp_path / "two.json"
-    _layered().save(rig)
+    layered_wave().save(rig)
     cmd = [sys.executable, "-m", "puppet", "live", "--rig", str(rig), "--device", f"tracker:fastrak:{sim.path}",
            "--headless", "--duration", "1.5"]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
@@ -187,10 +150,10 @@ def test_a_pass_over_a_take_records_the_arm_and_keeps_the_body(sims, tmp_path):
     from puppet.takes import Take
 
     sim = sims(stations=(1, 2))
-    lr = _layered()
+    lr = layered_wave()
     first = Take.load(_body_take(tmp_path, lr))
     device = devices.open(f"tracker:fastrak:{sim.path}")
-    session = LayeredSession([device], first.rig, CONFIG, playback={"body": first.tracks[0]})
+    session = LayeredSession([device], first.rig, TRACKER_CONFIG, playback={"body": first.tracks[0]})
     frames = []
     session.add_listener(frames.append)
     try:
@@ -233,7 +196,7 @@ def test_a_pass_over_a_take_records_the_arm_and_keeps_the_body(sims, tmp_path):
 @pytest.mark.slow
 def test_cli_pass_over_a_take(sims, tmp_path):
     sim = sims(stations=(1, 2))
-    lr = _layered()
+    lr = layered_wave()
     first = _body_take(tmp_path, lr)
     out = tmp_path / "pass.take.jsonl"
     res = subprocess.run([sys.executable, "-m", "puppet", "live", "--over", str(first), "--layer", "arm",

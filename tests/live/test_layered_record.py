@@ -12,51 +12,12 @@ import time
 import numpy as np
 import pytest
 
+from live.helpers_live import TRACKER_CONFIG, layered_wave
 from puppet import devices
 from puppet.cli.live import main
-from puppet.devices.trackers.simulator import Simulator
 from puppet.engine.rotation import to_quaternion
-from puppet.layers import LayeredRig
-from puppet.rigs import load as load_rig
 from puppet.session.layered import LayeredSession
 from puppet.takes import Take, repair
-
-ARM = ("r_shoulder", "r_elbow", "r_wrist")
-CONFIG = {"tracker": {"filter": {"enabled": False}}}
-
-
-def _layered(sources=("station=1", "station=2")):
-    wave = load_rig("wave")
-    lr = LayeredRig(wave.skeleton)
-    body = lr.add_layer("body", [j for j in wave.skeleton.joints if j not in ARM], source=sources[0])
-    arm = lr.add_layer("arm", ARM, source=sources[1])
-    for layer in (body, arm):
-        for key in wave.keys:
-            layer.rig.set_key(key.position * 0.5, key.pose)
-    return lr
-
-
-@pytest.fixture
-def sims(tmp_path):
-    made = []
-
-    def make(name="ttyTRK0", **kw):
-        sim = Simulator("fastrak", str(tmp_path / name), **kw)
-        sim.start()
-        made.append(sim)
-        return sim
-
-    yield make
-    for sim in made:
-        sim.stop()
-
-
-@pytest.fixture
-def no_user_config(tmp_path, monkeypatch):
-    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
-    cfg = tmp_path / "config" / "puppet"
-    cfg.mkdir(parents=True)
-    (cfg / "config.toml").write_text("[tracker.filter]\nenabled = false\n")
 
 
 def _sent(sim, station):
@@ -70,10 +31,10 @@ def _near_sent(handles, sent):
 
 def test_a_first_pass_records_every_layer_and_writes_as_it_goes(sims, tmp_path):
     sim = sims(stations=(1, 2))
-    lr = _layered()
+    lr = layered_wave()
     path = tmp_path / "first.take.jsonl"
     device = devices.open(f"tracker:fastrak:{sim.path}")
-    session = LayeredSession([device], lr, CONFIG)
+    session = LayeredSession([device], lr, TRACKER_CONFIG)
     try:
         session.start_pass(path=path)  # no playback: every layer is recorded
         deadline = time.monotonic() + 10
@@ -107,7 +68,7 @@ def test_a_first_pass_records_every_layer_and_writes_as_it_goes(sims, tmp_path):
 def test_a_layered_take_cut_by_a_crash_is_repaired_track_by_track(tmp_path):
     from puppet.takes.layered import LayeredTakeWriter, Track
 
-    lr = _layered()
+    lr = layered_wave()
     path = tmp_path / "cut.take.jsonl"
     empty = [Track("body", np.zeros(0), np.zeros((0, 3)), "station=1"),
              Track("arm", np.zeros(0), np.zeros((0, 3)), "station=2")]
@@ -141,7 +102,7 @@ def test_a_layered_take_cut_by_a_crash_is_repaired_track_by_track(tmp_path):
 def test_cli_first_pass_killed_with_sigkill_keeps_every_track(sims, tmp_path, no_user_config):
     sim = sims(stations=(1, 2))
     rig = tmp_path / "two.json"
-    _layered().save(rig)
+    layered_wave().save(rig)
     take = tmp_path / "killed.take.jsonl"
     env = dict(os.environ, XDG_CONFIG_HOME=str(tmp_path / "config"))
     proc = subprocess.Popen([sys.executable, "-m", "puppet", "live", "--rig", str(rig), "--device",
@@ -195,7 +156,7 @@ def test_cli_first_pass_sends_the_composited_pose(sims, tmp_path, no_user_config
     from streaming.receiver import Receiver, bundle_messages
 
     sim = sims(stations=(1, 2))
-    lr = _layered()
+    lr = layered_wave()
     rig = tmp_path / "two.json"
     lr.save(rig)
     take = tmp_path / "sent.take.jsonl"
@@ -251,7 +212,7 @@ def test_replaying_a_layered_take_sends_its_composited_poses(tmp_path, no_user_c
     from puppet.takes.layered import Track
     from streaming.receiver import Receiver, bundle_messages
 
-    lr = _layered()
+    lr = layered_wave()
     t = np.linspace(0.0, 1.0, 31)
     body = Track("body", t, np.stack([0.1 * np.sin(3 * t), 0.6 + 0 * t, 0.2 + 0 * t], axis=1), "station=1")
     arm = Track("arm", t[::2] + 0.01, np.stack([0.0 * t[::2], 0.5 + 0.1 * t[::2], 0.3 + 0 * t[::2]], axis=1),

@@ -13,15 +13,13 @@ import time
 import numpy as np
 import pytest
 
+from live.helpers_live import ARM, TRACKER_CONFIG
 from puppet import devices, rigs
 from puppet.devices.base import Chunk, Device, DeviceInfo, Parser, Sample, Transport
-from puppet.devices.trackers.simulator import Simulator
 from puppet.layers import LayeredRig, LayerError
 from puppet.session.layered import LayeredSession
 from puppet.takes import Take
 
-ARM = ("r_shoulder", "r_elbow", "r_wrist")
-CONFIG = {"tracker": {"filter": {"enabled": False}}}
 FEET = ("l_ankle", "r_ankle")
 
 
@@ -104,20 +102,13 @@ def stance_slide(sk, poses, sides) -> float:
     return worst
 
 
-@pytest.fixture
-def arm_tracker(tmp_path):
-    sim = Simulator("fastrak", str(tmp_path / "ttyARM"), stations=(1,))
-    sim.start()
-    yield sim
-    sim.stop()
-
-
 @pytest.mark.slow
-def test_walk_with_one_device_while_a_tracker_waves_the_arm(arm_tracker, tmp_path):
+def test_walk_with_one_device_while_a_tracker_waves_the_arm(sims, tmp_path):
+    arm_tracker = sims("ttyARM", stations=(1,))
     lr = walk_and_wave()
     path = tmp_path / "walkwave.take.jsonl"
     devs = [steering(ahead_then_left), devices.open(f"tracker:fastrak:{arm_tracker.path}")]
-    session = LayeredSession(devs, lr, CONFIG)
+    session = LayeredSession(devs, lr, TRACKER_CONFIG)
     frames = []
     session.add_listener(frames.append)
     try:
@@ -214,7 +205,7 @@ def test_a_pass_over_a_walking_take_plays_the_walk_back(tmp_path):
     lr = walk_and_wave()
     lr.layer("arm").source = "mouse"
     body = Track("body", w.times, w.local_handles, "device=1", None, [], w.placements, stances, {"feet": list(FEET)})
-    session = LayeredSession([], lr, CONFIG, playback={"body": body})
+    session = LayeredSession([], lr, TRACKER_CONFIG, playback={"body": body})
     frames = []
     session.add_listener(frames.append)
     session.start_pass(["arm"], path=tmp_path / "pass2.take.jsonl")

@@ -7,45 +7,21 @@ import time
 import numpy as np
 import pytest
 
+from live.helpers_live import TRACKER_CONFIG, layered_wave
 from puppet import devices
-from puppet.devices.trackers.simulator import Simulator
-from puppet.layers import LayeredRig
-from puppet.rigs import load as load_rig
 from puppet.session.layered import LayeredSession
 from puppet.takes import Take
 
 pytestmark = [pytest.mark.gl, pytest.mark.xvfb, pytest.mark.pty]
 
-ARM = ("r_shoulder", "r_elbow", "r_wrist")
-CONFIG = {"tracker": {"filter": {"enabled": False}}}
 SIZE = (1000, 640)
 
 
-def _layered(sources=("station=1", "station=2")) -> LayeredRig:
-    wave = load_rig("wave")
-    lr = LayeredRig(wave.skeleton)
-    body = lr.add_layer("body", [j for j in wave.skeleton.joints if j not in ARM], source=sources[0])
-    arm = lr.add_layer("arm", ARM, source=sources[1])
-    arm.color = (0.2, 0.45, 1.0)
-    for layer in (body, arm):
-        for key in wave.keys:
-            layer.rig.set_key(key.position * 0.5, key.pose)
+def _blue_arm():
+    """The two-layer wave rig with the arm's handle blue (the body's is the first layer colour, pink)."""
+    lr = layered_wave()
+    lr.layer("arm").color = (0.2, 0.45, 1.0)
     return lr
-
-
-@pytest.fixture
-def sims(tmp_path):
-    made = []
-
-    def make(name="ttyTRK0", **kw):
-        sim = Simulator("fastrak", str(tmp_path / name), **kw)
-        sim.start()
-        made.append(sim)
-        return sim
-
-    yield make
-    for sim in made:
-        sim.stop()
 
 
 @pytest.fixture
@@ -91,7 +67,7 @@ def test_two_stations_drive_two_handles_in_the_window(sims, windows, tmp_path):
     from puppet.session.layered_view import open_window
 
     sim = sims(stations=(1, 2), limit=4000)
-    session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], _layered(), CONFIG)
+    session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], _blue_arm(), TRACKER_CONFIG)
     win = windows(open_window(session, size=SIZE, samples=0, visible=False), session)
     ed = win.editor
     assert ed.layered is session.rig and len(ed.layered) == 2
@@ -128,7 +104,7 @@ def test_a_layer_added_in_the_window_is_bound_to_the_device(sims, windows):
     from puppet.session.layered_view import open_window
 
     sim = sims(stations=(1, 2), limit=4000)
-    session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], _layered(), CONFIG)
+    session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], _blue_arm(), TRACKER_CONFIG)
     win = windows(open_window(session, size=SIZE, samples=0, visible=False), session)
     ed = win.editor
     _frames(win, lambda: session.samples > 10)
@@ -152,7 +128,7 @@ def test_a_pass_over_a_take_in_the_window_with_its_count_in(sims, windows, tmp_p
     from puppet.session.layered_view import open_window
 
     sim = sims(stations=(1, 2), limit=100000)
-    session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], _layered(), CONFIG)
+    session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], _blue_arm(), TRACKER_CONFIG)
     # The first pass: both layers, no take under it.
     win = windows(open_window(session, size=SIZE, samples=0, visible=False, take_path=tmp_path / "p.take.jsonl",
                               preroll=0.0), session)
@@ -208,7 +184,7 @@ def test_replaying_a_layered_take_shows_every_handle(windows, tmp_path):
     from puppet.viewer.editor import Editor
     from puppet.viewer.window import ViewerWindow
 
-    lr = _layered()
+    lr = _blue_arm()
     t = np.linspace(0, 2, 121)
     body = np.column_stack([0.2 * np.sin(t), 0.6 + 0.1 * t, np.full_like(t, 0.3)])
     arm = np.column_stack([-0.3 + 0.1 * t, 0.8 + 0.05 * np.cos(t), np.full_like(t, 0.25)])
@@ -244,7 +220,7 @@ def test_cli_live_and_a_pass_open_the_window_and_sigterm_saves_the_pass(sims, li
     if shutil.which("xdotool") is None:
         missing_tool("xdotool")
     sim = sims(stations=(1, 2), limit=1000000)
-    lr = _layered()
+    lr = _blue_arm()
     rig = tmp_path / "duet.json"
     lr.save(rig)
     t = np.linspace(0, 30, 301)
