@@ -332,6 +332,12 @@ class LayeredRig:
         index = {x.name: i for i, x in enumerate(self._layers)}
         return [arr[index[x.name]] for x in layers]
 
+    @property
+    def revision(self) -> tuple[int, tuple[int, ...]]:
+        """Changes whenever what :meth:`poses_at` gives can: any layer's keys, settings, mask, mode,
+        mute or walk, solo, and the layer list and its order (for caches of evaluated takes)."""
+        return self._signature(), tuple(id(x) for x in self._layers)
+
     def _signature(self) -> int:
         # Revisions and epochs only grow, so their sum changes whenever any of them does.
         sig = self._structure
@@ -518,8 +524,8 @@ class LayeredRig:
             at += 1
             if len(rig) == 0:
                 continue
-            pose = rig.poses_at(x)
-            self._compose_into(layer, pose.root, pose.rotations[:, idx], root, rot)
+            r, sub = rig.masked_poses_at(x)  # the masked joints only: no full pose per layer
+            self._compose_into(layer, r, sub, root, rot)
         return Pose(root, rot)
 
     def _compose_into(self, layer: Layer, r, sub, root, rot) -> None:

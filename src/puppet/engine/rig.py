@@ -605,6 +605,24 @@ class Rig:
             pose = ik.solve_batch(self.skeleton, pose.exact_rotations(), e, chain, xs)
         return pose
 
+    def masked_poses_at(self, positions: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Batched :meth:`masked_at`: positions (N, 3) → (root (N, 3), rotations (N, k, 3, 3)).
+
+        Row ``i`` of the rotations belongs to joint ``mask_indices[i]``; no full pose is
+        built (what a layer of a long take composes). With IK, the IK-solved poses' rows.
+        """
+        if self._ik_index is not None:
+            pose = self.poses_at(positions)
+            return pose.root, (pose.rotations if self._mask is None else pose.rotations[:, self._mask])
+        xs = self._check_positions(positions)
+        floats, ints = self._packed()
+        n, k = xs.shape[0], int(ints[3])
+        root = np.empty((n, 3))
+        rot = np.empty((n, k, 3, 3))
+        ok = np.empty((n, k), dtype=np.bool_)
+        self._report(_kernels.poses_many(xs, floats, ints, root, rot, ok), ok)
+        return root, rot
+
     def world_at(self, position: ArrayLike) -> np.ndarray:
         """World transforms (m, 4, 4) of every joint at handle ``position``."""
         if self._ik_index is not None or self._mask is not None:
