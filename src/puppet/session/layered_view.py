@@ -309,6 +309,10 @@ class LayeredPlayback(Playback, Passes):
             self._advance(dt)
         return None
 
+    def shown_take(self) -> Take | None:
+        """The last pass (or the take given) while not recording: the whole-take view shows it."""
+        return None if self.state == "recording" else self.take
+
     def layer_handles(self) -> dict[str, np.ndarray] | None:
         if self.take is None or self.state not in ("playing", "paused"):
             return None

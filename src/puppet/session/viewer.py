@@ -236,6 +236,10 @@ class SessionPlayback(Playback):
         t = player.t0 + min(max(self._t, 0.0), player.duration)
         return {tr.layer: tr.sample_at([t])[0] for tr in player.take.tracks if len(tr.times)}
 
+    def shown_take(self) -> Take | None:
+        """The take loaded for playback (None while recording)."""
+        return None if self.player is None or self.state == "recording" else self.player.take
+
     def frame(self):
         """While playing or paused: the take's own (pose, placement, key rig) now, else None."""
         if self.player is None or self.state not in ("playing", "paused"):

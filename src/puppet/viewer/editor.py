@@ -257,15 +257,29 @@ class Editor(LayerEditing):
         self._handles[self.layer if layer is None else self._layer(layer)] = p.copy()
         self.evaluate()
 
+    def shown_path(self) -> tuple[np.ndarray, tuple[float, float, float] | None]:
+        """The handle path drawn (k, 3) and its colour (None: the plain rig's path colour).
+
+        A layered take: the selected layer's own track, in the layer's colour; a path
+        recorded in the window drives the selected layer, so it takes that layer's colour.
+        """
+        take = self.playback.shown_take()
+        color = None if self.single_layer and self.layer.color is None else self.layered.color_of(self.layer)
+        if take is not None and take.tracks is not None:
+            track = next((tr for tr in take.tracks if tr.layer == self.layer.name), None)
+            return (np.zeros((0, 3)) if track is None else track.handles), color
+        return self.playback.path, color
+
     def scene(self) -> Scene:
         """What to draw now."""
-        path = self.playback.path
+        path, path_color = self.shown_path()
         walking = self.walking
         return build_scene(
             self.rig,
             self.handle,
             self.pose,
             path=path if len(path) > 1 and walking is None else None,
+            path_color=path_color,
             selected_key=self.selected_key,
             selected_joint=self.selected_joint,
             hover_joint=self.hover_joint,
@@ -314,18 +328,40 @@ class Editor(LayerEditing):
         self.update_take_view()
 
     def update_take_view(self) -> None:
-        """Re-evaluate the whole take if the rig changed (a key moved): ghosts and curves.
+        """Re-evaluate the whole take if the rig changed (a key of any layer moved): ghosts and curves.
 
-        Not while recording (the path is still growing) nor for a walking body (its
-        path is in the world, its rig evaluates in the body's frame).
+        A layered take (:meth:`~puppet.viewer.playback.Playback.shown_take`): every layer
+        along its own track, composited as the exporters composite; a recorded path: the
+        selected layer along it, the other layers at their handles now. Not while
+        recording (the path is still growing) nor for a walking body (its path is in the
+        world, its rig evaluates in the body's frame).
         """
-        path = self.playback.path
-        if self.playback.state == "recording" or self.walking is not None or len(path) < 2 or not self.single_layer:
-            self.take_view.clear()
+        view = self.take_view
+        if self.playback.state == "recording" or self.walking is not None:
+            view.clear()
             return
-        if self.take_view.update(self.rig, path, holding=self.dragging == "key"):
-            # The batch left the take's convergence on the rig; the panel shows the handle's.
-            self.rig.world_at(self.handle)
+        holding = self.dragging == "key"
+        take = self.playback.shown_take()
+        if take is not None and take.tracks is not None:
+            changed = view.update_take(self.layered, take, holding=holding)
+        elif len(self.playback.path) < 2:
+            view.clear()
+            return
+        elif self.single_layer:
+            changed = view.update(self.rig, self.playback.path, holding=holding)
+        else:
+            held = {x.name: self._handles[x] for x in self.layered.layers if x is not self.layer}
+            changed = view.update(self.layered, self.playback.path, holding=holding, layer=self.layer.name,
+                                  held=held)
+        if changed:
+            # The batch left the take's convergence on the rigs; the panel shows the handles'.
+            if self.single_layer:
+                self.rig.world_at(self.handle)
+            else:
+                for x in self.layered.active():
+                    if len(x.rig) and not x.walk:
+                        x.rig.masked_at(self._handles[x])
+
     # -- undo -----------------------------------------------------------------------
     def _snapshot(self) -> _Snapshot:
         return _Snapshot(

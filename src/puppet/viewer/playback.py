@@ -18,6 +18,7 @@ from ..errors import PuppetError
 
 if TYPE_CHECKING:
     from ..engine.skeleton import Pose
+    from ..takes import Take
 
 #: What a playback shows besides the handle: (world pose, placement [x, z, heading]
 #: or None, the key rig drawn or None).
@@ -80,6 +81,15 @@ class Playback(ABC):
 
     def layer_handles(self) -> Mapping[str, np.ndarray] | None:
         """While playing a layered take: every layer's handle (3,) metres now, by layer name (default None)."""
+        return None
+
+    def shown_take(self) -> Take | None:
+        """The recorded take shown (not while recording), for the whole-take view (default None).
+
+        A layered take is evaluated there along every layer's own track
+        (:meth:`puppet.viewer.take_view.TakeView.update_take`); None: the view follows
+        :attr:`path` alone.
+        """
         return None
 
     def pause(self) -> None:

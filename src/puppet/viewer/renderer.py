@@ -450,7 +450,7 @@ class Renderer:
                      for j, p in enumerate(scene.skeleton.parents) if p >= 0]
         lines = []  # the path and the handles' drop lines
         if scene.path is not None:
-            lines.append((scene.path, PATH_COLOR))
+            lines.append((scene.path, PATH_COLOR if scene.path_color is None else scene.path_color))
         for hx, hy, hz in handles:
             if hy > SHADOW_HEIGHT:
                 lines.append((np.array([[hx, SHADOW_HEIGHT * 2, hz], [hx, hy, hz]]), DROP_LINE_COLOR))

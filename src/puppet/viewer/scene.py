@@ -55,6 +55,8 @@ class Scene:
         Joints whose orthonormalization did not converge (drawn red).
     path : ndarray (k, 3) or None
         The recorded handle path.
+    path_color : (r, g, b) or None
+        Its colour (a layered rig: the selected layer's); None: :data:`PATH_COLOR`.
     ghosts : ndarray (g, m, 4, 4) or None
         World transforms of the character at a few frames of the take, under the rig
         as it is now (:mod:`puppet.viewer.take_view`), drawn as bone lines.
@@ -80,6 +82,7 @@ class Scene:
     hover_joint: int | None = None
     distorted: tuple = ()
     path: np.ndarray | None = None
+    path_color: tuple | None = None
     show_keys: bool = True
     ghosts: np.ndarray | None = None
     layer_handles: np.ndarray | None = None
@@ -170,6 +173,7 @@ def build_scene(
     pose: Pose | None = None,
     *,
     path=None,
+    path_color=None,
     selected_key: int | None = None,
     selected_joint: int | None = None,
     hover_joint: int | None = None,
@@ -228,6 +232,7 @@ def build_scene(
         hover_joint=hover_joint,
         distorted=distorted,
         path=None if path is None or len(path) == 0 else np.asarray(path, dtype=np.float64).reshape(-1, 3),
+        path_color=None if path_color is None else tuple(float(v) for v in path_color),
         show_keys=show_keys,
         ghosts=None if ghosts is None or len(ghosts) == 0 else np.asarray(ghosts, dtype=np.float64),
         layer_handles=None if layer_handles is None else np.asarray(layer_handles, dtype=np.float64).reshape(-1, 3),

@@ -3,7 +3,13 @@
 Editing keys after a performance is what takes are for. While a key is dragged the
 rig changes every frame; :class:`TakeView` then re-evaluates every sample of the
 take's handle path with the changed rig (one batched :meth:`puppet.Rig.poses_at`: a
-10-minute take at 120 Hz is 72,000 poses) and keeps what the viewer shows of it:
+10-minute take at 120 Hz is 72,000 poses) and keeps what the viewer shows of it.
+
+A layered rig is evaluated as the exporters evaluate it, by the one batched composition
+(:meth:`puppet.layers.LayeredRig.poses_at`): a layered take's every layer along its own
+track, through the very call the exporters make (:meth:`puppet.takes.Take.poses` at the
+fastest track's rate, :meth:`TakeView.update_take`); a handle path alone (the viewer's
+own recording) drives the layer it was recorded for while the others hold. What is kept:
 
 - ghosts: the character's bones at a few frames spread along the take, drawn as lines
   by the renderer (:attr:`puppet.viewer.scene.Scene.ghosts`);
@@ -19,10 +25,18 @@ panel draws the curves.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..engine import rotation
+from ..errors import PuppetError
+
+if TYPE_CHECKING:
+    from ..engine.skeleton import Pose
+    from ..layers import LayeredRig
+    from ..takes import Take
 
 #: Ghost frames spread along the take (first and last included).
 GHOST_COUNT = 5
@@ -32,6 +46,24 @@ BEFORE_COLOR = (0.55, 0.55, 0.6, 1.0)
 NOW_MARK_COLOR = (1.0, 0.36, 0.68, 1.0)
 #: Points a curve is drawn with (the take is resampled to this many columns).
 CURVE_POINTS = 400
+#: The fastest frame rate a layered take is evaluated at (the exporters' own limit).
+MAX_RATE = 1000.0
+
+
+def take_rate(take: Take) -> float:
+    """The rate (Hz) a layered take is evaluated at: its fastest track's median sample rate.
+
+    Tracks of different devices are sampled at different moments; evaluating at every
+    track's samples merged would multiply the work by the number of tracks for no
+    more detail than the fastest device recorded. At most :data:`MAX_RATE`.
+    """
+    rates = []
+    for tr in take.tracks or ():
+        dt = np.diff(tr.times)
+        dt = dt[dt > 0]
+        if dt.size:
+            rates.append(1.0 / float(np.median(dt)))
+    return min(max(rates), MAX_RATE) if rates else 0.0
 
 
 def ghost_frames(n: int, count: int = GHOST_COUNT) -> np.ndarray:
@@ -53,7 +85,7 @@ def bone_segments(parents, worlds: np.ndarray) -> np.ndarray:
 
 
 class TakeView:
-    """The take's handle path evaluated with the current rig, redone whenever the rig changes.
+    """The take evaluated with the current rig, redone whenever the rig or the take changes.
 
     Parameters
     ----------
@@ -63,7 +95,8 @@ class TakeView:
     Attributes
     ----------
     angles : ndarray (N, m) or None
-        Every joint's rotation from rest (degrees) at every sample, with the rig now.
+        Every joint's rotation from rest (degrees) at every sample (a layered take: every
+        frame at :func:`take_rate`), with the rig now.
     before : ndarray (N, m) or None
         The same when the current drag began (None when no key is being dragged).
     ghosts : ndarray (g, m, 4, 4) or None
@@ -72,8 +105,12 @@ class TakeView:
         The samples the ghosts show.
     distorted : tuple of str
         Joints whose orthonormalization did not converge somewhere in the take.
+    problem : str
+        Why a layered take cannot be shown with the rig now (a layer without a track), else "".
     seconds : float
         Wall time of the last re-evaluation (the batch, the angles and the ghosts).
+    cpu_seconds : float
+        CPU time of the same, every thread (what it costs the machine).
     """
 
     def __init__(self, ghosts: int = GHOST_COUNT):
@@ -83,7 +120,9 @@ class TakeView:
         self.ghosts: np.ndarray | None = None
         self.frames = np.zeros(0, dtype=np.int64)
         self.distorted: tuple = ()
+        self.problem = ""
         self.seconds = 0.0
+        self.cpu_seconds = 0.0
         self.evaluations = 0
         self._seen: tuple | None = None
 
@@ -95,40 +134,104 @@ class TakeView:
         self.angles = self.before = self.ghosts = None
         self.frames = np.zeros(0, dtype=np.int64)
         self.distorted = ()
+        self.problem = ""
         self._seen = None
 
-    def update(self, rig, path, holding: bool = False) -> bool:
-        """Re-evaluate if the rig or the path changed since last time; True if it did.
-
-        ``path`` (N, 3) is the take's handle path (metres, the rig's frame). While
-        ``holding`` (a key is being dragged), :attr:`before` keeps the curves from when
-        it began.
-        """
+    def _hold(self, holding: bool) -> None:
         if holding and self.before is None and self.angles is not None:
             self.before = self.angles
         elif not holding:
             self.before = None
+
+    def _nothing(self) -> bool:
+        before = self.before
+        self.clear()
+        self.before = before
+        return False
+
+    def update(self, rig, path, holding: bool = False, *, layer: str | None = None,
+               held: Mapping[str, np.ndarray] | None = None) -> bool:
+        """Re-evaluate if the rig or the path changed since last time; True if it did.
+
+        ``path`` (N, 3) is the take's handle path (metres, the rig's frame). While
+        ``holding`` (a key is being dragged), :attr:`before` keeps the curves from when
+        it began. ``rig`` is a :class:`puppet.Rig`, or a :class:`puppet.layers.LayeredRig`
+        whose layer ``layer`` (name) follows ``path`` while every other layer holds its
+        handle in ``held`` (name → (3,) metres).
+        """
+        from ..layers import LayeredRig
+
+        self._hold(holding)
         path = np.asarray(path, dtype=np.float64).reshape(-1, 3)
-        if len(path) < 2 or len(rig) == 0:
-            before = self.before
-            self.clear()
-            self.before = before
-            return False
-        seen = (id(rig), rig.revision, len(path), path[0].tobytes(), path[-1].tobytes())
+        layered = isinstance(rig, LayeredRig)
+        keys = sum(len(x.rig) for x in rig.active()) if layered else len(rig)
+        if len(path) < 2 or keys == 0:
+            return self._nothing()
+        others = dict(held or {})
+        if layered:
+            state = (rig.revision, layer, tuple((k, np.asarray(v).tobytes()) for k, v in sorted(others.items())))
+        else:
+            state = rig.revision
+        seen = (id(rig), state, len(path), path[0].tobytes(), path[-1].tobytes())
         if seen == self._seen:
             return False
-        t0 = time.perf_counter()
-        raw = rig.poses_at(path)
-        self.distorted = rig.unconverged
+        t0, c0 = time.perf_counter(), time.process_time()
+        if layered:
+            n = len(path)
+            handles = {x.name: (path if x.name == layer else np.tile(
+                np.asarray(others.get(x.name, path[0]), dtype=np.float64).reshape(1, 3), (n, 1)))
+                for x in rig.layers}
+            raw = rig.poses_at(handles)
+        else:
+            raw = rig.poses_at(path)
+        self._show(raw, rig, t0, c0)
+        self._seen = seen
+        return True
+
+    def update_take(self, rig: LayeredRig, take: Take, holding: bool = False) -> bool:
+        """A layered take: every layer of ``rig`` along its own track of ``take``; True if re-evaluated.
+
+        The poses are :meth:`puppet.takes.Take.poses` with ``rig`` at :func:`take_rate`,
+        the call the exporters make (so the view is what BVH, glTF and CSV would hold).
+        A layer without a track in the take shows nothing and sets :attr:`problem`.
+        """
+        self._hold(holding)
+        rate = take_rate(take)
+        if take.tracks is None or len(take) < 2 or rate <= 0 or not any(len(x.rig) for x in rig.active()):
+            return self._nothing()
+        seen = (id(rig), rig.revision, id(take), len(take), rate)
+        if seen == self._seen:
+            return False
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:
+            raw = take.poses(rig=rig, fps=rate)
+        except PuppetError as err:
+            self._nothing()
+            self.problem = str(err)
+            self._seen = seen
+            return False
+        self._show(raw, rig, t0, c0)
+        self._seen = seen
+        return True
+
+    def _show(self, raw: Pose, rig, t0: float, c0: float) -> None:
+        """Keep the angles and ghosts of ``raw`` (the batch just evaluated)."""
+        from ..layers import LayeredRig
+
+        if isinstance(rig, LayeredRig):
+            names = {j for x in rig.active() for j in x.rig.unconverged}
+            self.distorted = tuple(j for j in rig.skeleton.joints if j in names)
+        else:
+            self.distorted = rig.unconverged
         # The pose every display and export shows (true rotations; see Pose.exact_rotations).
         poses = raw.exact_rotations()
         self.angles = np.degrees(rotation.angle_of(poses.rotations))
-        self.frames = ghost_frames(len(path), self.count)
+        self.frames = ghost_frames(len(self.angles), self.count)
         self.ghosts = rig.skeleton.world(poses[self.frames])
+        self.problem = ""
         self.seconds = time.perf_counter() - t0
+        self.cpu_seconds = time.process_time() - c0
         self.evaluations += 1
-        self._seen = seen
-        return True
 
     def busiest_joint(self) -> int:
         """The joint whose angle varies most over the take (what to plot when none is selected)."""
@@ -165,11 +268,14 @@ def draw_panel(imgui, editor, width: float, rects: dict | None = None) -> None:
     (``"take curve"``) for tests.
     """
     view = editor.take_view
+    dim = (0.55, 0.55, 0.6, 1.0)
     if view.angles is None:
+        if view.problem:
+            imgui.separator_text("Whole take")
+            imgui.text_colored((0.95, 0.3, 0.25, 1.0), view.problem)
         return
     sk = editor.skeleton
     imgui.separator_text("Whole take")
-    dim = (0.55, 0.55, 0.6, 1.0)
     imgui.text_colored(dim, f"{view.samples:,} poses re-evaluated in {view.seconds * 1e3:.1f} ms")
     if view.distorted:
         imgui.text_colored((0.95, 0.3, 0.25, 1.0), "distorted somewhere: " + ", ".join(view.distorted))
