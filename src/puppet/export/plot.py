@@ -12,6 +12,13 @@ joint angles over time (matplotlib, Agg backend: no display needed).
   near-duplicates), the rest thin and grey. With an edited rig (``puppet plot --rig``)
   the edited curves are drawn solid over the take's own ones dashed, so the edit's
   effect on the whole take shows.
+
+Layers: a layered take's every track is drawn in its layer's colour (the viewer's), in
+3D and per axis (one line style per layer), with every layer's keys labelled
+``layer key N``; the joint angles are the composited poses the exporters write. An
+edited rig must have the take's layers, one per track (a plain take's one track is the
+layer ``main``): :func:`check_layers` says in one line which layer does not match and
+what to do.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import PuppetError
 from . import atomic_output
 
 HANDLE_PINK = "#ff4fa3"
@@ -31,6 +39,8 @@ JOINT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"
                 "#17becf")
 OTHER_JOINTS = "0.75"
 LABELLED_JOINTS = 8
+#: Line styles of the layers' tracks in the per-axis plot, lowest layer first.
+LAYER_STYLES = ("-", "--", ":", "-.")
 
 
 def write(take, path, fps: float = 30, rig=None, progress=None, width: float = 12.0, height: float = 9.0,
@@ -59,38 +69,57 @@ def figure(take, fps: float = 30, rig=None, progress=None, width: float = 12.0, 
     from matplotlib.figure import Figure
 
     from ..engine.rig import key_label
+    from ..layers import LayeredRig
 
+    check_layers(take, rig)
     rig_used = rig if rig is not None else take.final_rig()
-    handles = take.world_handles()
-    t = take.times - take.times[0]
+    t0 = take.times[0] if len(take) else 0.0
+    paths = track_paths(take, rig_used)  # [(name, times from the first sample, world handles, colour)]
+    handles = np.vstack([p for _, _, p, _ in paths])
     ft, angles, own = angle_curves(take, rig, fps, progress)
-    keys = np.array([k.position for k in rig_used.keys]).reshape(-1, 3)
+    if isinstance(rig_used, LayeredRig):
+        key_sets = [(x.name, x.rig) for x in rig_used.layers]
+        key_colors = [matplotlib.colors.to_hex(rig_used.color_of(x)) for x in rig_used.layers]
+    else:
+        key_sets, key_colors = [("", rig_used)], [KEY_YELLOW]
+    keys = np.array([k.position for _, r in key_sets for k in r.keys]).reshape(-1, 3)
+    key_names = [f"{name} {key_label(i)}".strip() for name, r in key_sets for i in range(len(r))]
+    key_edge = [c for (_, r), c in zip(key_sets, key_colors) for _ in range(len(r))]
+    n_keys = len(keys)
 
     fig = Figure(figsize=(width, height), dpi=dpi, layout="constrained")
     FigureCanvasAgg(fig)
     grid = fig.add_gridspec(2, 2, height_ratios=(1.15, 1.0))
     title = take.path.name if take.path else "take"
-    fig.suptitle(f"{title}: {len(take)} samples, {take.duration:.2f} s, {len(rig_used.keys)} keys")
+    layers = f", {len(paths)} layers" if take.tracks is not None else ""
+    fig.suptitle(f"{title}: {len(take)} samples, {take.duration:.2f} s, {n_keys} keys{layers}")
 
     # 3D path. matplotlib's vertical axis is z: plot world (x, z, y) so Y is up. Drawing order, not
     # depth, decides what is on top, so the start and end marks stay visible over a key ball.
     ax3 = fig.add_subplot(grid[0, 0], projection="3d")
     ax3.computed_zorder = False
-    pts = handles
-    if len(pts) > 1:
-        colors = matplotlib.colormaps["RdPu"](np.linspace(0.35, 1.0, len(pts) - 1))
-        segs = np.stack([pts[:-1], pts[1:]], axis=1)[..., [0, 2, 1]]
-        from mpl_toolkits.mplot3d.art3d import Line3DCollection
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-        ax3.add_collection3d(Line3DCollection(segs, colors=colors, linewidths=1.5, zorder=1))
+    for n, (name, _, pts, color) in enumerate(paths):
+        if len(pts) > 1:
+            if color is None:  # a plain take: light to dark along time
+                colors = matplotlib.colormaps["RdPu"](np.linspace(0.35, 1.0, len(pts) - 1))
+            else:  # a layer: its colour, light to full along time
+                fade = np.linspace(0.35, 1.0, len(pts) - 1)[:, None]
+                colors = np.hstack([1 - fade * (1 - np.asarray(matplotlib.colors.to_rgb(color))),
+                                    np.ones((len(pts) - 1, 1))])
+            segs = np.stack([pts[:-1], pts[1:]], axis=1)[..., [0, 2, 1]]
+            ax3.add_collection3d(Line3DCollection(segs, colors=colors, linewidths=1.5, zorder=1,
+                                                  label=name or None))
+        mark = color or HANDLE_PINK
+        ax3.scatter(*pts[:1, [0, 2, 1]].T, facecolors="none", edgecolors=mark, linewidths=2.2, s=200,
+                    marker="o", label="start" if n == 0 else None, depthshade=False, zorder=4)
+        ax3.scatter(*pts[-1:, [0, 2, 1]].T, color=mark, edgecolors="#5a0030", linewidths=0.8, s=110,
+                    marker="X", label="end" if n == 0 else None, depthshade=False, zorder=5)
     if len(keys):
-        ax3.scatter(*keys[:, [0, 2, 1]].T, color=KEY_YELLOW, edgecolors="#7a6200", s=90, label="keys",
-                    depthshade=False, zorder=2)
-    ax3.scatter(*pts[:1, [0, 2, 1]].T, facecolors="none", edgecolors=HANDLE_PINK, linewidths=2.2, s=200,
-                marker="o", label="start", depthshade=False, zorder=4)
-    ax3.scatter(*pts[-1:, [0, 2, 1]].T, color=HANDLE_PINK, edgecolors="#5a0030", linewidths=0.8, s=110,
-                marker="X", label="end", depthshade=False, zorder=5)
-    allpts = np.vstack([pts, keys]) if len(keys) else pts
+        ax3.scatter(*keys[:, [0, 2, 1]].T, color=KEY_YELLOW, edgecolors=key_edge if len(paths) > 1 else "#7a6200",
+                    linewidths=1.5 if len(paths) > 1 else 1.0, s=90, label="keys", depthshade=False, zorder=2)
+    allpts = np.vstack([handles, keys]) if len(keys) else handles
     lo, hi = allpts.min(axis=0), allpts.max(axis=0)
     centre, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 0.05) * 1.1
     ax3.set_xlim(centre[0] - half, centre[0] + half)
@@ -102,16 +131,20 @@ def figure(take, fps: float = 30, rig=None, progress=None, width: float = 12.0, 
     ax3.set_title("handle path (world)")
     ax3.legend(loc="upper left", fontsize=8)
     if len(keys):
-        _label_keys(ax3, keys, [key_label(i) for i in range(len(keys))])
+        _label_keys(ax3, keys, key_names)
 
-    # Per axis.
+    # Per axis (a layered take: one line style per layer).
     ax = fig.add_subplot(grid[0, 1])
-    for a, (name, col) in enumerate(zip("xyz", AXIS_COLORS)):
-        ax.plot(t, handles[:, a], color=col, lw=1.4, label=f"handle {name}")
-        for k in keys:
-            ax.axhline(k[a], color=col, lw=0.6, ls=":", alpha=0.6)
-    t0 = take.times[0] if len(take) else 0.0
-    for start, end in take.gaps():
+    for n, (layer, t, pts, _) in enumerate(paths):
+        style = LAYER_STYLES[n % len(LAYER_STYLES)]
+        for a, (name, col) in enumerate(zip("xyz", AXIS_COLORS)):
+            ax.plot(t, pts[:, a], color=col, lw=1.4, ls=style, label=f"{layer} {name}" if layer else f"handle {name}")
+    if take.tracks is None:
+        for a, col in enumerate(AXIS_COLORS):
+            for k in keys:
+                ax.axhline(k[a], color=col, lw=0.6, ls=":", alpha=0.6)
+    gaps = take.gaps() if take.tracks is None else [g for tr in take.tracks for g in tr.gaps]
+    for start, end in gaps:
         ax.axvspan(start - t0, end - t0, color="0.85", zorder=0, label="device gap")
     for e in take.markers():
         ax.axvline(e.t - t0, color="0.3", lw=0.8, ls="--")
@@ -121,7 +154,8 @@ def figure(take, fps: float = 30, rig=None, progress=None, width: float = 12.0, 
             ax.axvline(e.t - t0, color=KEY_YELLOW, lw=1.0)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("metres")
-    ax.set_title("handle per axis (dotted: key coordinates; yellow: key edits)")
+    ax.set_title("handle per axis (dotted: key coordinates; yellow: key edits)" if take.tracks is None
+                 else "each layer's handle per axis (line style: the layer)")
     handles_, labels_ = ax.get_legend_handles_labels()
     seen = dict(zip(labels_, handles_))
     ax.legend(seen.values(), seen.keys(), fontsize=8, loc="best")
@@ -155,6 +189,81 @@ def figure(take, fps: float = 30, rig=None, progress=None, width: float = 12.0, 
     return fig
 
 
+def track_paths(take, rig) -> list[tuple[str, np.ndarray, np.ndarray, str | None]]:
+    """What the handle panels draw: ``(layer, times (n,) from the take's first sample, world handles (n, 3),
+    colour)`` per track; a plain take's one path has no layer name and no colour (the pink gradient)."""
+    from matplotlib.colors import to_hex
+
+    from ..layers import LayeredRig
+
+    t0 = take.times[0] if len(take) else 0.0
+    if take.tracks is None:
+        return [("", take.times - t0, take.world_handles(), None)]
+    out = []
+    for tr in take.tracks:
+        if not len(tr.times):
+            continue
+        color = None
+        if isinstance(rig, LayeredRig) and tr.layer in rig.names:
+            color = to_hex(rig.color_of(rig.layer(tr.layer)))
+        pts = tr.handles
+        if tr.placements is not None:  # a walking layer's handle is in the character's frame
+            from ..engine.placement import world_points
+
+            pts = world_points(tr.placements, pts)
+        out.append((tr.layer, tr.times - t0, pts, color))
+    return out
+
+
+def check_layers(take, rig) -> None:
+    """Raise a one-line :class:`PuppetError` if ``rig`` cannot stand in for the take's rig.
+
+    A layered take needs a layered rig with one layer per track, by name; a plain take
+    (one track, the layer ``main``) a plain rig or a layered one whose only layer is
+    ``main``. None (the take's own rig) always fits.
+    """
+    if rig is None:
+        return
+    from ..layers import MAIN, LayeredRig
+
+    name = take.path.name if take.path else "the take"
+    tracks = [tr.layer for tr in take.tracks] if take.tracks is not None else [MAIN]
+    if not isinstance(rig, LayeredRig):
+        if take.tracks is None:
+            return
+        raise PuppetError(f"--rig: a rig of one key set cannot stand in for the layers of {name} "
+                          f"({', '.join(tracks)}); give a rig file with those layers (e.g. the take's own rig "
+                          "edited and saved as a version-2 rig)")
+    for layer in rig.names:
+        if layer not in tracks:
+            what = ("a plain take's one track is the layer 'main'" if take.tracks is None
+                    else f"its tracks: {', '.join(tracks)}")
+            raise PuppetError(f"--rig: layer {layer!r} has no track in {name} ({what}); rename the layer to the "
+                              "track it should follow, or remove it")
+    for track in tracks:
+        if track not in rig.names:
+            raise PuppetError(f"--rig: the track of layer {track!r} in {name} has no layer in this rig "
+                              f"(its layers: {', '.join(rig.names)}); add a layer named {track!r} or rename one")
+
+
+def _poses(take, rig, fps, progress=None):
+    """The take's poses with ``rig`` (None: its own) at ``fps`` (None: its samples)."""
+    from ..layers import LayeredRig
+
+    if isinstance(rig, LayeredRig) and take.tracks is None:
+        # A plain take is the one track of the layer 'main' (check_layers): composite it as the layered
+        # exports do, through the same call a layered take takes.
+        from ..layers import MAIN
+        from ..takes.layered import Track
+        from ..takes.layered import evaluate as evaluate_layered
+
+        if take.placements is not None:
+            raise PuppetError(f"--rig: {take.source} walks; a walking take is plotted with a plain rig")
+        times = take.times if fps is None else take.frame_times(fps)
+        return evaluate_layered(rig, [Track(MAIN, take.times, take.handles, gaps=take.gaps())], times)
+    return take.poses(rig=rig, fps=fps, progress=progress)
+
+
 def angle_curves(take, rig=None, fps: float = 30, progress=None):
     """(times (F,), angles (F, m), own (F, m) or None): joint angles from rest, degrees.
 
@@ -167,10 +276,7 @@ def angle_curves(take, rig=None, fps: float = 30, progress=None):
     from ..engine import rotation
 
     def curves(r, prog):
-        if len(take) >= 2:
-            poses = take.poses(rig=r, fps=fps, progress=prog)
-        else:
-            poses = take.poses(rig=r, progress=prog)
+        poses = _poses(take, r, fps if len(take) >= 2 else None, prog)
         return np.degrees(rotation.angle_of(poses.exact_rotations().rotations))
 
     if len(take) >= 2:
