@@ -35,7 +35,7 @@ def flat():
     r.release()
 
 
-@pytest.mark.parametrize("name", sorted(golden.cases()))
+@pytest.mark.parametrize("name", golden.names())
 def test_golden_images(renderer, name, tmp_path):
     image = golden.render_case(renderer, name)
     ref_path = golden.reference_dir() / f"golden_{name}.png"

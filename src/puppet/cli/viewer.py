@@ -31,16 +31,24 @@ def register(sub) -> None:
 
     r = sub.add_parser(
         "render",
-        help="render a rig, a scene or a frame of a scene take to a PNG without a window (EGL, no display needed)",
-        description="Render RIG with the handle at X,Y,Z to a PNG still, off screen; or every character of a "
-                    "scene (NAME.scene.json, --handle NAME=X,Y,Z per character), or of a scene take at --time S.",
+        help="render a rig, a layered rig, a scene, or a moment of a layered or scene take to a PNG without a "
+             "window (EGL, no display needed)",
+        description="Render RIG with the handle at X,Y,Z to a PNG still, off screen (a rig with layers: every "
+                    "layer's handle and keys in its colour, --handle LAYER=X,Y,Z per layer); or every character "
+                    "of a scene (NAME.scene.json, --handle NAME=X,Y,Z per character); or a layered take or a "
+                    "scene take at --time S.",
     )
-    r.add_argument("rig", metavar="RIG|SCENE|TAKE", help="built-in rig name, rig file, scene file or scene take")
+    r.add_argument("rig", metavar="RIG|SCENE|TAKE",
+                   help="built-in rig name, rig file (with or without layers), scene file, layered take or scene take")
     r.add_argument("--handle", action="append", default=None, metavar="X,Y,Z",
-                   help="handle position in metres (default: the first key); for a scene NAME=X,Y,Z, "
-                        "repeated, in that character's own frame")
+                   help="handle position in metres (default: the first key); a rig with layers: X,Y,Z for every "
+                        "layer or LAYER=X,Y,Z, repeated; a scene: NAME=X,Y,Z, repeated, in that character's own "
+                        "frame")
+    r.add_argument("--layer", default=None, metavar="NAME",
+                   help="a rig with layers or a layered take: the layer whose keys are drawn yellow, as the "
+                        "window's selected layer (default the lowest); the others' keys are in their colours")
     r.add_argument("--time", type=float, default=None, metavar="S",
-                   help="a scene take: the moment to draw, seconds from its start (default 0)")
+                   help="a layered take or a scene take: the moment to draw, seconds from its start (default 0)")
     r.add_argument("--out", required=True, type=Path, metavar="PNG", help="output image")
     r.add_argument("--size", type=_size, default=(1280, 720), metavar="WxH", help="image size (default 1280x720)")
     r.add_argument("--camera", default="frame", metavar="SPEC",
@@ -142,31 +150,43 @@ def _send_toggle(rig):
 
 
 def _render(args) -> int:
-    from ..rigs import open_rig
+    from ..layers import LayeredRig
     from ..viewer.camera import Camera
-    from ..viewer.editor import Editor
     from ..viewer.renderer import OffscreenRenderer, save_png
 
     if not args.out.parent.exists():
         raise PuppetError(f"--out {args.out}: folder {args.out.parent} does not exist")
     from ..scene import is_scene_file
+    from ..takes.layered import is_layered
     from ..takes.scene import is_scene_take
 
     if is_scene_file(args.rig) or is_scene_take(args.rig):
+        if args.layer is not None:
+            raise PuppetError("--layer is for a rig with layers or a layered take, not a scene")
         from .scene import render_scene
 
         return render_scene(args)
-    if args.time is not None:
-        raise PuppetError("--time is for a scene take (several characters); a rig is drawn at --handle X,Y,Z")
-    if args.handle is not None and len(args.handle) > 1:
-        raise PuppetError("--handle: give one X,Y,Z for a rig (NAME=X,Y,Z per character is for a scene)")
-    handle = None if args.handle is None else parse_handle(args.handle[0])
-    rig = open_rig(args.rig)
-    editor = Editor(rig, handle=handle)
-    scene = editor.scene()
+    from ..viewer import stills
+
+    if is_layered(args.rig):
+        from ..takes import Take
+
+        if args.handle is not None:
+            raise PuppetError("--handle: a take's handles are its tracks; give --time S to pick the moment")
+        take = Take.load(args.rig)
+        scene, editor = stills.take_scene(take, 0.0 if args.time is None else args.time, layer=args.layer)
+    else:
+        if args.time is not None:
+            raise PuppetError("--time is for a layered take or a scene take; a rig is drawn at --handle X,Y,Z")
+        from ..viewer.layer_edit import open_any
+
+        rig = open_any(args.rig)  # a rig file with layers opens as a LayeredRig
+        handle, handles = _rig_handles(args.handle, layered=isinstance(rig, LayeredRig))
+        scene, editor = stills.rig_scene(rig, handle, handles, layer=args.layer)
     scene.show_keys = not args.no_keys
     if args.no_handle:
         scene.handle = None
+        scene.layer_handles = None
     w, h = args.size
     spec = args.camera.strip()
     if spec == "frame" or spec.startswith("frame,"):
@@ -179,6 +199,31 @@ def _render(args) -> int:
     renderer = OffscreenRenderer((w, h), samples=args.samples)
     image = renderer.render_scene(scene, camera)
     save_png(image, args.out)
-    handle = ", ".join(f"{v:.3f}" for v in editor.handle)
-    print(f"wrote {args.out} ({w}x{h}, handle {handle}, camera {camera.to_string()})")
+    if editor.single_layer:
+        where = "handle " + ", ".join(f"{v:.3f}" for v in editor.handle)
+    else:
+        where = "handles " + "; ".join(f"{x.name} " + ", ".join(f"{v:.3f}" for v in editor.handle_of(x))
+                                       for x in editor.layered.layers)
+    print(f"wrote {args.out} ({w}x{h}, {where}, camera {camera.to_string()})")
     return 0
+
+
+def _rig_handles(given, layered: bool):
+    """(one handle for every layer or None, {layer: handle}) from ``--handle`` values."""
+    if given is None:
+        return None, {}
+    named = [g for g in given if "=" in g]
+    bare = [g for g in given if "=" not in g]
+    if not layered:
+        if named or len(bare) > 1:
+            raise PuppetError("--handle: give one X,Y,Z for a rig (LAYER=X,Y,Z is for a rig with layers, "
+                              "NAME=X,Y,Z per character for a scene)")
+        return parse_handle(bare[0]), {}
+    if len(bare) > 1:
+        raise PuppetError("--handle: one X,Y,Z puts every layer's handle there; name the layers for more "
+                          "(LAYER=X,Y,Z, repeated)")
+    handles = {}
+    for g in named:
+        name, _, value = g.partition("=")
+        handles[name.strip()] = parse_handle(value)
+    return (parse_handle(bare[0]) if bare else None), handles

@@ -74,7 +74,81 @@ def cases() -> dict:
     }
 
 
+#: The arm layer of :func:`layered_rig` (its other layer, "body", masks every other joint).
+ARM = ("l_shoulder", "l_elbow", "l_wrist")
+
+
+def layered_rig():
+    """:func:`keyed_rig`'s keys as a "body" layer and a "left arm" layer of its own keys, and an
+    additive "breath" layer bending the spine (three colours: pink, blue, green)."""
+    from ..engine.rotation import from_axis_angle
+    from ..layers import LayeredRig
+
+    keyed = keyed_rig()
+    sk = keyed.skeleton
+    lr = LayeredRig(sk, name="golden layers")
+    body = lr.add_layer("body", [j for j in sk.joints if j not in ARM])
+    for key in keyed.keys:
+        body.rig.set_key(key.position, key.pose)
+    arm = lr.add_layer("left arm", ARM)
+    rest = sk.rest_pose()
+    for position, (shoulder, elbow) in {(0.75, 1.05, 0.3): (20, 0), (0.8, 1.75, 0.3): (170, -20),
+                                        (0.45, 1.45, 0.75): (95, -90)}.items():
+        rots = rest.rotations.copy()
+        rots[sk.index("l_shoulder")] = from_axis_angle((0, 0, 1), np.radians(shoulder))
+        rots[sk.index("l_elbow")] = from_axis_angle((1, 0, 0), np.radians(elbow))
+        arm.rig.set_key(position, type(rest)(rest.root, rots))
+    breath = lr.add_layer("breath", ["spine"], mode="additive")
+    bent = rest.rotations.copy()
+    bent[sk.index("spine")] = rest.rotations[sk.index("spine")] @ from_axis_angle((1, 0, 0), np.radians(15))
+    breath.rig.set_key([-0.55, 0.35, 0.2], rest)
+    breath.rig.set_key([-0.55, 0.75, 0.2], type(rest)(rest.root, bent))
+    return lr
+
+
+def layered_take():
+    """A 3-second take of :func:`layered_rig`, one track per layer (different rates, a gap in the arm's)."""
+    from ..takes import Take
+    from ..takes.layered import Track
+
+    t1 = np.linspace(0.0, 3.0, 181)
+    t2 = np.linspace(0.0, 3.0, 121)
+    t2 = t2[(t2 <= 1.0) | (t2 >= 1.4)]
+    t3 = np.linspace(0.0, 3.0, 61)
+    a1, a2, a3 = (2 * np.pi * t / 3.0 for t in (t1, t2, t3))
+    body = np.stack([0.3 * np.sin(a1), 1.25 + 0.2 * np.cos(a1), 0.45 + 0 * a1], 1)
+    arm = np.stack([0.65 + 0.1 * np.cos(a2), 1.4 + 0.3 * np.sin(a2), 0.35 + 0.2 * np.sin(a2) ** 2], 1)
+    breath = np.stack([-0.55 + 0 * a3, 0.55 + 0.2 * np.sin(2 * a3), 0.2 + 0 * a3], 1)
+    return Take.from_tracks(layered_rig(), [Track("body", t1, body), Track("left arm", t2, arm, gaps=[(1.0, 1.4)]),
+                                            Track("breath", t3, breath)])
+
+
+def still_cases() -> dict:
+    """name → a function giving the :class:`~puppet.viewer.scene.Scene` of each golden still that
+    ``puppet render`` draws (:mod:`puppet.viewer.stills`): a layered rig, a moment of a layered take."""
+    from . import stills
+
+    def layers():
+        lr = layered_rig()
+        return stills.rig_scene(lr, handles={"body": lr.layer("body").rig.keys[1].position * (0.7, 1, 1),
+                                             "left arm": np.array([0.7, 1.6, 0.45]),
+                                             "breath": np.array([-0.55, 0.7, 0.2])})[0]
+
+    def layered_take_at():
+        return stills.take_scene(layered_take(), 0.6, layer="left arm")[0]
+
+    return {"layers": layers, "layered_take": layered_take_at}
+
+
+def names() -> list[str]:
+    """Every golden image's name (``viewer/golden_NAME.png``)."""
+    return sorted([*cases(), *still_cases()])
+
+
 def render_case(renderer, name: str) -> np.ndarray:
+    stills = still_cases()
+    if name in stills:
+        return renderer.render_scene(stills[name](), camera(), GOLDEN_SIZE)
     rig, handle, options = cases()[name]
     return renderer.render(rig, handle, camera=camera(), size=GOLDEN_SIZE, **options)
 
@@ -100,7 +174,7 @@ def write_goldens(folder: Path | None = None) -> list[Path]:
     folder = folder or reference_dir()
     renderer = OffscreenRenderer(GOLDEN_SIZE, samples=GOLDEN_SAMPLES)
     out = []
-    for name in cases():
+    for name in names():
         out.append(save_png(render_case(renderer, name), folder / f"golden_{name}.png"))
     return out
 

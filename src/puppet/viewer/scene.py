@@ -31,6 +31,8 @@ MASK_TINT = 0.6                            # how much a masked part takes its la
 
 HANDLE_RADIUS = 0.045
 KEY_RADIUS = 0.03
+#: Keys of the layers not selected (a layered still): a little smaller than the selected layer's.
+LAYER_KEY_RADIUS = 0.024
 SHADOW_HEIGHT = 0.002          # shadows sit just above the ground so they win the depth test
 
 
@@ -69,6 +71,11 @@ class Scene:
     mask_joints : tuple of int
         Joints tinted in ``mask_color`` (the selected layer's mask, while it is edited).
     mask_color : (r, g, b) or None
+    layer_keys : ndarray (k, 3) or None
+        The keys of the layers not selected (``keys`` are the selected layer's), drawn a
+        little smaller in ``layer_key_colors`` (k, 3), each its layer's colour; not
+        picked. ``puppet render`` of a layered rig shows them; the window does not.
+    layer_key_colors : ndarray (k, 3) or None
     """
 
     skeleton: Skeleton
@@ -89,6 +96,8 @@ class Scene:
     layer_colors: np.ndarray | None = None
     mask_joints: tuple = ()
     mask_color: tuple | None = None
+    layer_keys: np.ndarray | None = None
+    layer_key_colors: np.ndarray | None = None
 
     def handle_balls(self) -> tuple[np.ndarray, np.ndarray, list[int | None]]:
         """The handles drawn: centres (h, 3), colours (h, 3) and each one's layer index (None: no layers)."""
@@ -131,6 +140,11 @@ class Scene:
         if self.selected_key is not None and self.selected_key < n:
             colors[self.selected_key] = KEY_SELECTED_COLOR
         centers = keys.reshape(-1, 3)
+        others = self.layer_keys if self.show_keys and self.layer_key_colors is not None else None
+        if others is not None and len(others):
+            centers = np.vstack([centers, np.asarray(others, dtype=np.float64).reshape(-1, 3)])
+            radii = np.append(radii, np.full(len(others), LAYER_KEY_RADIUS))
+            colors = np.vstack([colors, np.asarray(self.layer_key_colors, dtype=np.float64).reshape(-1, 3)])
         handles, handle_colors, _ = self.handle_balls()
         if len(handles):
             centers = np.vstack([centers, handles])
@@ -155,6 +169,8 @@ class Scene:
             parts.append(np.asarray(self.handle).reshape(1, 3))
         if self.layer_handles is not None:
             parts.append(np.asarray(self.layer_handles).reshape(-1, 3))
+        if self.layer_keys is not None and len(self.layer_keys):
+            parts.append(np.asarray(self.layer_keys).reshape(-1, 3))
         if self.path is not None and len(self.path):
             parts.append(np.asarray(self.path).reshape(-1, 3))
         return np.vstack(parts)
