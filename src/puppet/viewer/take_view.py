@@ -125,6 +125,7 @@ class TakeView:
         self.cpu_seconds = 0.0
         self.evaluations = 0
         self._seen: tuple | None = None
+        self._rate: tuple | None = None  # (take, its length, take_rate(take))
 
     @property
     def samples(self) -> int:
@@ -196,7 +197,9 @@ class TakeView:
         A layer without a track in the take shows nothing and sets :attr:`problem`.
         """
         self._hold(holding)
-        rate = take_rate(take)
+        if self._rate is None or self._rate[0] is not take or self._rate[1] != len(take):
+            self._rate = (take, len(take), take_rate(take))  # once per take, not once per frame
+        rate = self._rate[2]
         if take.tracks is None or len(take) < 2 or rate <= 0 or not any(len(x.rig) for x in rig.active()):
             return self._nothing()
         seen = (id(rig), rig.revision, id(take), len(take), rate)
