@@ -201,3 +201,41 @@ def test_a_one_layer_layered_rig_is_evaluated_through_the_composition(wave):
     want = lr.poses_at(ed.playback.path)
     np.testing.assert_array_equal(ed.take_view.angles,
                                   np.degrees(rotation.angle_of(want.exact_rotations().rotations)))
+
+
+@pytest.mark.xvfb
+def test_window_redraws_a_layered_take_while_a_key_of_the_selected_layer_is_dragged(xdisplay, take):
+    import glfw
+
+    from puppet.viewer.window import ViewerWindow
+
+    lr = take.rig
+    ed = Editor(lr)
+    ed.playback = SessionPlayback(take=take)
+    ed.select_layer("left arm")
+    win = ViewerWindow(ed, size=(860, 540), samples=0, visible=False)
+    try:
+        win.frame(1 / 60)
+        assert "take curve" in win.panel.rects and ed.take_view.samples == len(Frames(take, take_rate(take), lr))
+        before = ed.take_view.evaluations
+        old = ed.take_view.angles.copy()
+        key = ed.rig.keys[1].position
+        start = np.asarray(win.camera.project(key, win.view_size)) + win.view_rect[:2]
+        win.on_cursor_pos(win.window, *start)
+        win.on_mouse_button(win.window, 0, glfw.PRESS, 0)
+        for s in np.linspace(0, 1, 4)[1:]:
+            win.on_cursor_pos(win.window, *(start + s * np.array([50.0, -30.0])))
+            win.frame(1 / 60)
+        assert ed.dragging == "key" and ed.take_view.before is not None
+        assert ed.take_view.evaluations >= before + 2
+        win.on_mouse_button(win.window, 0, glfw.RELEASE, 0)
+        win.frame(1 / 60)
+        sk = lr.skeleton
+        driven = [sk.index(j) for j in lr.layer("left arm").mask]
+        others = [j for j in range(len(sk)) if j not in driven]
+        assert np.abs(ed.take_view.angles[:, driven] - old[:, driven]).max() > 0.1
+        np.testing.assert_array_equal(ed.take_view.angles[:, others], old[:, others])
+        np.testing.assert_allclose(ed.take_view.ghosts, Frames(take, take_rate(take), lr).worlds[ed.take_view.frames],
+                                   rtol=0, atol=1e-9)
+    finally:
+        win.close()

@@ -185,11 +185,12 @@ def test_render_benchmark_section_reports_frame_times():
     from puppet.benchmarks import render as bench
 
     res = bench.run(quick=True)
-    assert res["title"] and len(res["rows"]) == 9
+    assert res["title"] and len(res["rows"]) == 11
     assert all(len(row) == 3 for row in res["rows"])
     for field in ("scene_us", "draw_nomsaa_ms", "draw_msaa4_ms", "frame_readback_nomsaa_ms", "frame_readback_msaa4_ms",
                   "skinned_draw_ms", "skinned_vs_box", "skinned_double_sided_vs_box", "skinned_cpu_ms",
-                  "skinned_vs_box_cpu", "skinned_double_sided_vs_box_cpu", "import_5mb_glb_ms"):
+                  "skinned_vs_box_cpu", "skinned_double_sided_vs_box_cpu", "import_5mb_glb_ms",
+                  "take_view_plain_cpu_ms", "take_view_layered_cpu_ms", "take_view_layered_vs_plain"):
         assert res["json"][field] > 0
 
 

@@ -1,7 +1,9 @@
 """Benchmark section: viewer frame time off screen (EGL) at 1280×720, humanoid with 20 keys.
 
 Also: the same rig on a 20,000-triangle skinned humanoid (GPU skinning) against the box
-humanoid, and how long importing a 5 MB ``.glb`` takes.
+humanoid, how long importing a 5 MB ``.glb`` takes, and what one redraw of the whole-take
+view costs while a key is dragged (:func:`take_view_cost`: a 10-minute take at 120 Hz,
+plain against three layers).
 
 Measures what one displayed frame costs on this machine: evaluating the pose at the
 handle and building the scene, drawing it (with and without 4× multisampling), and
@@ -85,6 +87,7 @@ def run(quick: bool = False) -> dict:
         out[f"frame_readback_{tag}_ms"] = round(f, 3)
     rows.insert(0, ["pose at handle + scene (20 keys, 17 joints)", f"{scene_ms * 1000:.0f} µs", "CPU, per frame"])
     rows += _skinned(rig, handles, cam, frames, out)
+    rows += _take_view(out, quick)
     out["scene_us"] = round(scene_ms * 1000, 1)
     return {"title": "Viewer frame time (off-screen EGL, humanoid, 20 keys)", "rows": rows, "json": out}
 
@@ -163,6 +166,60 @@ def _skinned(box_rig, handles, cam, frames: int, out: dict) -> list:
     out["skinned_double_sided_vs_box_cpu"] = round(cpu_ms["double"] / cpu_ms["box"], 3)
     out["import_5mb_glb_ms"] = round(import_s * 1000, 1)
     return rows
+
+
+def take_view_cost(samples: int = 72_000, rounds: int = 5) -> dict:
+    """CPU seconds (every thread) of one whole-take view redraw after a key moved, medians of ``rounds`` in turns.
+
+    ``plain``: the wave rig along a take of ``samples`` handle samples at 120 Hz
+    (:meth:`puppet.viewer.take_view.TakeView.update`); ``layered``: the same keys as three
+    layers (body, left arm, right arm) along a layered take of three tracks of that
+    length, each device a third of a sample after the last
+    (:meth:`~puppet.viewer.take_view.TakeView.update_take`, the exporters' evaluation).
+    Each redraw is the batch, the true rotations, the angles and the ghosts.
+    """
+    from ..takes import Take
+    from ..takes.layered import Track
+    from ..viewer.take_view import TakeView
+    from .core import layered_humanoid
+
+    rig, lr = layered_humanoid()
+    t = np.arange(samples) / 120.0
+
+    def path(a: float, b: float) -> np.ndarray:
+        return np.stack([0.35 * np.sin(a * t + b), 1.3 + 0.15 * np.cos(0.7 * a * t), 0.4 + 0.05 * np.sin(0.3 * t)], 1)
+
+    body = path(0.5, 0.0)
+    take = Take.from_tracks(lr, [Track("body", t, body), Track("left arm", t + 1 / 360, path(0.8, 1.0)),
+                                 Track("right arm", t + 2 / 360, path(0.6, 2.0))])
+    plain, layered = TakeView(), TakeView()
+    plain.update(rig, body)
+    layered.update_take(lr, take)  # warm: JIT, first allocation
+    arm = lr.layer("left arm").rig
+    key, arm_key = rig.keys[1].position.copy(), arm.keys[1].position.copy()
+    cpu: dict[str, list[float]] = {"plain": [], "layered": []}
+    for i in range(rounds):
+        rig.move_key(1, key + [0.0, 0.0, 0.001 * (i + 1)])
+        plain.update(rig, body)
+        cpu["plain"].append(plain.cpu_seconds)
+        arm.move_key(1, arm_key + [0.0, 0.0, 0.001 * (i + 1)])
+        layered.update_take(lr, take)
+        cpu["layered"].append(layered.cpu_seconds)
+    return {"samples": samples, "plain": float(np.median(cpu["plain"])),
+            "layered": float(np.median(cpu["layered"])), "layered_samples": layered.samples}
+
+
+def _take_view(out: dict, quick: bool) -> list:
+    cost = take_view_cost(7_200 if quick else 72_000, 3 if quick else 5)
+    n = cost["samples"]
+    out["take_view_samples"] = n
+    out["take_view_plain_cpu_ms"] = round(cost["plain"] * 1000, 1)
+    out["take_view_layered_cpu_ms"] = round(cost["layered"] * 1000, 1)
+    out["take_view_layered_vs_plain"] = round(cost["layered"] / cost["plain"], 3)
+    return [[f"whole-take view redraw, {n:,} samples, plain rig", f"{cost['plain'] * 1000:.0f} ms",
+             "CPU time, every thread, after a key moved"],
+            [f"  the same length, three layers ({cost['layered_samples']:,} frames)",
+             f"{cost['layered'] * 1000:.0f} ms", f"{cost['layered'] / cost['plain']:.2f}× the plain take"]]
 
 
 if __name__ == "__main__":  # pragma: no cover
