@@ -62,7 +62,7 @@ def test_the_view_of_a_layered_take_is_what_bvh_and_csv_export(take, tmp_path):
     view = TakeView()
     assert view.update_take(lr, take)
     frames = Frames(take, rate, lr)  # what every exporter writes (BVH, CSV, glTF)
-    assert view.samples == len(frames)
+    assert view.samples == len(frames) and view.layers == ("body", "left arm", "right arm") and view.rate == rate
     want = np.degrees(rotation.angle_of(frames.poses.rotations))
     np.testing.assert_allclose(view.angles, want, rtol=0, atol=1e-9)
     np.testing.assert_allclose(view.ghosts, frames.worlds[view.frames], rtol=0, atol=1e-9)

@@ -107,6 +107,10 @@ class TakeView:
         Joints whose orthonormalization did not converge somewhere in the take.
     problem : str
         Why a layered take cannot be shown with the rig now (a layer without a track), else "".
+    layers : tuple of str
+        A layered take's layers heard (composited), else ().
+    rate : float
+        The rate (Hz) a layered take was evaluated at (:func:`take_rate`), else 0.
     seconds : float
         Wall time of the last re-evaluation (the batch, the angles and the ghosts).
     cpu_seconds : float
@@ -121,6 +125,8 @@ class TakeView:
         self.frames = np.zeros(0, dtype=np.int64)
         self.distorted: tuple = ()
         self.problem = ""
+        self.layers: tuple[str, ...] = ()
+        self.rate = 0.0
         self.seconds = 0.0
         self.cpu_seconds = 0.0
         self.evaluations = 0
@@ -136,6 +142,8 @@ class TakeView:
         self.frames = np.zeros(0, dtype=np.int64)
         self.distorted = ()
         self.problem = ""
+        self.layers = ()
+        self.rate = 0.0
         self._seen = None
 
     def _hold(self, holding: bool) -> None:
@@ -214,6 +222,8 @@ class TakeView:
             self._seen = seen
             return False
         self._show(raw, rig, t0, c0)
+        self.layers = tuple(x.name for x in rig.active())
+        self.rate = rate
         self._seen = seen
         return True
 
@@ -232,6 +242,7 @@ class TakeView:
         self.frames = ghost_frames(len(self.angles), self.count)
         self.ghosts = rig.skeleton.world(poses[self.frames])
         self.problem = ""
+        self.layers, self.rate = (), 0.0  # a layered take's, set by update_take
         self.seconds = time.perf_counter() - t0
         self.cpu_seconds = time.process_time() - c0
         self.evaluations += 1
@@ -280,6 +291,9 @@ def draw_panel(imgui, editor, width: float, rects: dict | None = None) -> None:
     sk = editor.skeleton
     imgui.separator_text("Whole take")
     imgui.text_colored(dim, f"{view.samples:,} poses re-evaluated in {view.seconds * 1e3:.1f} ms")
+    if view.layers:
+        imgui.text_colored(dim, f"{len(view.layers)} layers composited at {view.rate:.0f} Hz, "
+                                "as the exports are")
     if view.distorted:
         imgui.text_colored((0.95, 0.3, 0.25, 1.0), "distorted somewhere: " + ", ".join(view.distorted))
     j = editor.selected_joint if editor.selected_joint is not None else view.busiest_joint()
