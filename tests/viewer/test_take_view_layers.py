@@ -239,3 +239,23 @@ def test_window_redraws_a_layered_take_while_a_key_of_the_selected_layer_is_drag
                                    rtol=0, atol=1e-9)
     finally:
         win.close()
+
+
+@pytest.mark.xvfb
+def test_window_names_a_layer_the_take_has_no_track_for(xdisplay, take):
+    from puppet.viewer.window import ViewerWindow
+
+    lr = take.rig
+    ed = Editor(lr)
+    ed.playback = SessionPlayback(take=take)
+    ed.add_layer("head", mask=["head"])
+    ed.set_key()
+    win = ViewerWindow(ed, size=(860, 540), samples=0, visible=False)
+    try:
+        win.frame(1 / 60)
+        assert ed.take_view.angles is None
+        assert "head" in ed.take_view.problem and "take problem" in win.panel.rects
+        x0, y0, x1, y1 = win.panel.rects["take problem"]
+        assert x1 > x0 and y1 > y0 + 14  # wrapped over more than one line in the panel
+    finally:
+        win.close()

@@ -279,14 +279,20 @@ def draw_panel(imgui, editor, width: float, rects: dict | None = None) -> None:
     Draws the selected joint's (else the busiest joint's) rotation from rest over the
     whole take with the rig now, the curve from before the drag in grey, and the
     playback time as a pink line. ``rects`` receives the plot's screen rectangle
-    (``"take curve"``) for tests.
+    (``"take curve"``) for tests, or ``"take problem"`` when a layered take cannot be shown
+    (:attr:`TakeView.problem`, drawn in red instead).
     """
     view = editor.take_view
     dim = (0.55, 0.55, 0.6, 1.0)
     if view.angles is None:
         if view.problem:
             imgui.separator_text("Whole take")
+            imgui.push_text_wrap_pos(imgui.get_cursor_pos_x() + width)
             imgui.text_colored((0.95, 0.3, 0.25, 1.0), view.problem)
+            imgui.pop_text_wrap_pos()
+            if rects is not None:
+                mn, mx = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+                rects["take problem"] = (mn.x, mn.y, mx.x, mx.y)
         return
     sk = editor.skeleton
     imgui.separator_text("Whole take")
