@@ -282,6 +282,15 @@ class LayeredRig:
         self._append(layer)
         self._layers.insert(int(index), self._layers.pop())
 
+    def move_layer(self, name: str, index: int) -> None:
+        """Put layer ``name`` at ``index`` (0 = lowest; the layers above override it), the others in order."""
+        layer = self.layer(name)
+        if not 0 <= int(index) < len(self._layers):
+            raise LayerError(f"layer {name!r}: place {index} is outside the list (0 to {len(self._layers) - 1})")
+        self._layers.remove(layer)
+        self._layers.insert(int(index), layer)
+        self._structure += 1
+
     def active(self) -> list[Layer]:
         """The layers that contribute now (solo, else every unmuted one), lowest first."""
         if self._solo is not None:

@@ -142,6 +142,10 @@ def test_window_shows_every_character_and_selects_by_click_key_and_list(duet, xd
         win.on_key(win.window, glfw.KEY_S, 0, glfw.PRESS, glfw.MOD_CONTROL)
         win.frame(1 / 60)
         assert not se.dirty and len(Scene.load(duet).actor("bob").main) == n + 1
+        # F1 lists the scene window's own keys after the shortcut table.
+        win.on_key(win.window, glfw.KEY_F1, 0, glfw.PRESS, 0)
+        win.frame(1 / 60)
+        assert win.show_help and "C / Shift+C" in win.panel.help_shown and "Ctrl+Q" in win.panel.help_shown
         assert win.ctx.error == "GL_NO_ERROR"
     finally:
         win.close()

@@ -184,6 +184,50 @@ def test_a_layered_rig_saves_as_version_2_with_colours_and_opens_again(tmp_path)
     np.testing.assert_allclose(lr.pose_at(ed.handles()).rotations, ed.pose.rotations, atol=1e-12)
 
 
+def test_moving_a_layer_changes_the_composition_order_saved_in_the_rig_file(tmp_path):
+    ed = two_layers()
+    # A second arm layer on top, its own key with the elbow bent the other way: it wins over "arm".
+    ed.selected_joint = ed.skeleton.index("r_shoulder")
+    ed.add_layer("arm 2")
+    ed.move_handle([0.25, 1.3, 0.45])
+    ed.set_joint_rotation(ed.skeleton.index("r_elbow"), np.diag([-1.0, 1.0, -1.0]))
+    ed.set_key()
+    ed.mask_editing = False
+    lr = ed.layered
+    elbow = ed.skeleton.index("r_elbow")
+    arm, arm2 = lr.layer("arm"), lr.layer("arm 2")
+    at = ed.handles()
+
+    def elbow_from(layer):
+        return layer.rig.pose_at(at[lr.layers.index(layer)]).rotations[elbow]
+
+    assert not np.allclose(elbow_from(arm), elbow_from(arm2))
+    np.testing.assert_allclose(ed.pose.rotations[elbow], elbow_from(arm2), atol=1e-12)
+    colours = [lr.color_of(x) for x in lr.layers]
+    # Move "arm 2" up the list (under "arm"): now "arm" is composed over it and drives the elbow.
+    assert ed.move_layer("arm 2", -1)
+    assert lr.names == ["main", "arm 2", "arm"] and ed.layer is arm2
+    np.testing.assert_allclose(ed.pose.rotations[elbow], elbow_from(arm), atol=1e-12)
+    assert ed.pose.allclose(lr.pose_at(ed.handles()))
+    assert [lr.color_of(x) for x in (lr.layer("main"), arm, arm2)] == [colours[0], colours[1], colours[2]]
+    assert "moved up" in ed.status and ed.dirty
+    # The first layer of the list cannot go further up; the last not further down.
+    assert not ed.move_layer("main", -1) and ed.status_error and "first layer" in ed.status
+    assert not ed.move_layer("arm", 1) and "last layer" in ed.status
+    # Saved in that order, and composed in that order when opened again.
+    ed.save(tmp_path / "moved.json")
+    data = json.loads((tmp_path / "moved.json").read_text())
+    assert [x["name"] for x in data["layers"]] == ["main", "arm 2", "arm"]
+    back = LayeredRig.load(tmp_path / "moved.json")
+    assert back.names == ["main", "arm 2", "arm"]
+    assert back.pose_at(ed.handles()).allclose(ed.pose, atol=1e-12)
+    # One undo step: the order, the colours and the pose come back.
+    assert ed.undo()
+    assert lr.names == ["main", "arm", "arm 2"] and arm2.color == colours[2] and lr.layer("main").color is None
+    np.testing.assert_allclose(ed.pose.rotations[elbow], elbow_from(arm2), atol=1e-12)
+    assert ed.redo() and lr.names == ["main", "arm 2", "arm"]
+
+
 @pytest.mark.parametrize("color", [[1.2, 0, 0], [0, 0], "red", [0, True, 0]])
 def test_a_bad_layer_colour_in_a_rig_file_names_the_field(tmp_path, color):
     path = tmp_path / "bad.json"
@@ -392,6 +436,44 @@ def test_in_the_window_each_handle_has_its_colour_and_a_click_edits_the_mask(lay
     win.on_mouse_button(win.window, 0, glfw.RELEASE, 0)
     win.frame(1 / 60)
     assert ed.layer.name == "main" and np.linalg.norm(ed.handle_of("main") - h0) > 0.03
+
+
+@pytest.mark.xvfb
+def test_move_up_and_down_in_the_layer_window_and_ctrl_brackets_from_xdotool(xdisplay, xdotool):
+    import subprocess
+    import time
+
+    import glfw
+
+    from puppet.viewer.window import ViewerWindow
+
+    ed = two_layers()
+    win = ViewerWindow(ed, size=WINDOW, samples=0, visible=True)
+    try:
+        for _ in range(3):
+            win.frame(1 / 60)
+        assert ed.layer.name == "arm" and ed.layered.names == ["main", "arm"]
+        click(win, "Move up")  # the Move up button under the list
+        assert ed.layered.names == ["arm", "main"]
+        click(win, "Move down")
+        assert ed.layered.names == ["main", "arm"]
+        # Ctrl+[ / Ctrl+] as real X key events (xdotool through XTEST to the focused window).
+        xid = str(glfw.get_x11_window(win.window))
+        subprocess.run([xdotool, "windowfocus", "--sync", xid], check=True, timeout=10)
+
+        def press(keys, want):
+            subprocess.run([xdotool, "key", keys], check=True, timeout=10)
+            deadline = time.monotonic() + 5.0
+            while ed.layered.names != want and time.monotonic() < deadline:
+                glfw.wait_events_timeout(0.02)
+                win.frame(1 / 60)
+            assert ed.layered.names == want, f"the window never saw xdotool key {keys}"
+
+        press("ctrl+bracketleft", ["arm", "main"])
+        press("ctrl+bracketright", ["main", "arm"])
+        assert ed.undo() and ed.layered.names == ["arm", "main"]
+    finally:
+        win.close()
 
 
 def test_the_readme_keys_table_is_the_shortcut_table():

@@ -314,24 +314,34 @@ def run_window(rig, session=None, take=None, speed: float = 1.0, loop: bool = Tr
         playback.play()
     # SIGTERM / Ctrl+C in the terminal close the window cleanly (the take is saved).
     stop = _Stop()
-    followed: list[tuple[float, float]] = []  # walking: the body's last ground position, so the camera follows it
-
-    def follow(dt: float) -> None:
-        if stop.flag:
-            window.should_quit = True
-        if editor.walking is not None:
-            x, z = float(editor.walking[1][0]), float(editor.walking[1][1])
-            if followed:
-                window.camera.target = window.camera.target + [x - followed[0][0], 0.0, z - followed[0][1]]
-            followed[:] = [(x, z)]
-
-    window.on_frame.append(follow)
+    window.on_frame.append(_follow(window, stop))
     try:
         return window.run()
     finally:
         stop.restore()
         window.close()
         window.glfw.terminate()
+
+
+def _follow(window, stop):
+    """A per-frame hook: close the window on SIGTERM / Ctrl+C, and keep a walking body in view.
+
+    The camera's target moves with the body's ground position (the editor's
+    ``walking`` placement), so the character stays where the user put it on screen.
+    """
+    followed: list[tuple[float, float]] = []  # the body's last ground position
+
+    def follow(dt: float) -> None:
+        if stop.flag:
+            window.should_quit = True
+        walking = window.editor.walking
+        if walking is not None:
+            x, z = float(walking[1][0]), float(walking[1][1])
+            if followed:
+                window.camera.target = window.camera.target + [x - followed[0][0], 0.0, z - followed[0][1]]
+            followed[:] = [(x, z)]
+
+    return follow
 
 
 def _has_display() -> bool:
@@ -509,17 +519,15 @@ def _run_layered_session(args, rig, printer, over=None, playback=None) -> int:
     if args.preroll and not args.record:
         raise PuppetError("--preroll counts in a recording: give --record TAKE")
     config = load_mapping_config(args.config)
-    if not args.headless:  # the window: every layer's handle, the layer list, passes (R)
-        if not _has_display():
-            raise _no_display()
-        if args.send:
-            raise PuppetError("--send with a layered rig runs --headless in this version (add --headless)")
-        return _layered_window(args, rig, over, config, printer)
+    if not args.headless and not _has_display():  # the window: every layer's handle, the layer list, passes (R)
+        raise _no_display()
     targets = send_targets(args, config)
     if targets:
         from ..stream import StreamOutput
 
         StreamOutput.check(targets, rig.skeleton)  # before a device is opened
+    if not args.headless:
+        return _layered_window(args, rig, over, config, printer, targets)
     output = stream_output(targets, rig)
     opened = []
     try:
@@ -578,8 +586,12 @@ def _run_layered_session(args, rig, printer, over=None, playback=None) -> int:
     return 0
 
 
-def _layered_window(args, rig, over, config, printer) -> int:
-    """The layered session in the window; with ``--record`` its pass (over ``over``, if given) starts at once."""
+def _layered_window(args, rig, over, config, printer, targets=()) -> int:
+    """The layered session in the window; with ``--record`` its pass (over ``over``, if given) starts at once.
+
+    The panel's Send toggle is on for ``targets`` (``--send``), else off with the
+    config's default target, as in the single-rig window.
+    """
     from .. import devices
     from ..session.layered import LayeredSession
 
@@ -592,42 +604,49 @@ def _layered_window(args, rig, over, config, printer) -> int:
         for device in opened:
             device.close()
         raise
+    send = send_control(list(targets), config, rig)
+    if targets:
+        printer.message("sending to " + ", ".join(t.url for t in targets))
     name = Path(args.over).name if over is not None else ""
     title = f"puppet — pass over {name}" if over is not None else f"puppet — {', '.join(args.device)}"
     try:
-        return run_layered_window(session, printer, title=title, over=over, over_name=name,
+        code = run_layered_window(session, printer, title=title, over=over, over_name=name,
                                   take_path=args.record, record=args.layer if over is not None else None,
-                                  preroll=args.preroll if args.record else 2.0, start=bool(args.record))
+                                  preroll=args.preroll if args.record else 2.0, start=bool(args.record),
+                                  send=send)
     finally:
         session.close()
+        send.event("end")
+        send.close()
+    if send.enabled:
+        printer.message(send.status())
+    return code
 
 
 def run_layered_window(session, printer=None, title="puppet live", over=None, over_name="", take_path=None,
-                       record=None, preroll: float = 2.0, start: bool = False) -> int:
+                       record=None, preroll: float = 2.0, start: bool = False, send=None) -> int:
     """The viewer window for a layered session: every layer's handle from its device, passes with R.
 
     ``over``: the take the first pass plays over (``over_name`` its file name);
     ``record``: the layers ticked for recording (default every layer with a device);
     ``start``: begin that pass at once (``puppet live --over TAKE --layer …``).
     Passes are written at ``take_path`` (default ``take.take.jsonl``; names never reused).
+    ``send``: the panel's Send toggle (:class:`puppet.stream.control.SendControl`), or None.
+    A walking layer's body is followed by the camera, as in the single-rig window.
     """
     from ..session.layered_view import open_window
 
     stop = _Stop()  # before the window shows: SIGTERM / Ctrl+C from then on close it cleanly (a pass is saved)
     try:
         window = open_window(session, printer.message if printer is not None else None, title=title, over=over,
-                             over_name=over_name, take_path=take_path, record=record, preroll=preroll, start=start)
+                             over_name=over_name, take_path=take_path, record=record, preroll=preroll, start=start,
+                             send=send)
     except BaseException:
         stop.restore()
         raise
     editor = window.editor
     playback = editor.playback
-
-    def check(dt: float) -> None:
-        if stop.flag:
-            window.should_quit = True
-
-    window.on_frame.append(check)
+    window.on_frame.append(_follow(window, stop))
     try:
         return window.run()
     finally:

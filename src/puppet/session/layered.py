@@ -170,6 +170,7 @@ class LayeredSession:
                 self.handles[i] = self.playback[b.layer].sample_at([0.0])[0]
         #: binding index → the WalkingDriver of the walking layer (its handle steers the body)
         self.walkers: dict[int, WalkingDriver] = {}
+        self._walking: dict[str, WalkingDriver] = {}  # layer name → its driver (kept across rebinds)
         #: layer name → the pose a walking layer gives now (live or played back)
         self._given: dict[str, Pose] = {}
         self._walk_rigs: tuple | None = None  # (rig revision, the played-back walk's two key sets)
@@ -184,6 +185,7 @@ class LayeredSession:
 
                 driver = WalkingDriver(Walker(walking.rig, walking_feet(walking.rig)))
                 self.walkers[i] = driver
+                self._walking[walking.name] = driver
                 self.handles[i] = driver.walker.local_handle
                 self._given[walking.name] = driver.pose
         self._rec_walk: dict[str, tuple[list, list, list[int]]] = {}  # layer → (placements, stances, [stance])
@@ -271,7 +273,46 @@ class LayeredSession:
             elif b.layer in old:
                 handles[i] = old[b.layer][1]
         self.bindings, self.handles = bindings, handles
-        self.pose = self.rig.pose_at(self.handles)
+        # The walking body keeps walking whatever its layer's place in the list (a layer moved up or down);
+        # played back in a pass, its track walks instead.
+        self.walkers = {}
+        self._given = {}
+        walking = self.rig.walking()
+        gone = [name for name in self._walking if name not in self.rig.names]
+        if walking is not None and walking.name not in self._walking and gone:  # the walking layer renamed
+            self._walking[walking.name] = self._walking.pop(gone[0])
+        for i, b in enumerate(bindings):
+            driver = self._walking.get(b.layer)
+            if driver is None:
+                continue
+            track = self.playback.get(b.layer)
+            if track is None:
+                self.walkers[i] = driver
+                self._given[b.layer] = driver.pose
+            elif track.placements is not None:
+                self._walk_rigs = None
+                self._given[b.layer] = self._played_walk(b.layer, 0.0)
+        self.pose = self.rig.pose_at(self.handles, given=self._given or None)
+
+    def walking_view(self) -> tuple[np.ndarray, Any] | None:
+        """The walking layer now: (placement ``[x, z, heading]`` metres / radians, its stance foot's key set).
+
+        None without a walking layer. The layers' handles (:attr:`handles`) are in the
+        character's frame while it walks; ``puppet.engine.placement.world_points``
+        puts them in the world with this placement (the viewer draws them there).
+        """
+        for driver in self.walkers.values():
+            w = driver.walker
+            return w.placement.copy(), w.rigs[w.stance]
+        for name in self._given:  # a walking track played back in a pass
+            track = self.playback.get(name)
+            if track is not None and track.placements is not None:
+                t = max(self.take_time(), 0.0) if self._rec is not None else 0.0
+                if self._walk_rigs is None:
+                    self._played_walk(name, t)
+                assert self._walk_rigs is not None
+                return track.placements_at([t])[0], self._walk_rigs[1][int(track.sides_at([t])[0])]
+        return None
 
     def add_listener(self, listener: Callable[[LayeredFrame], None]) -> None:
         self.listeners.append(listener)

@@ -29,10 +29,10 @@ import math
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..engine.placement import local_points, world_points
 from ..errors import PuppetError
 from ..layers import LayeredRig
 from ..takes import Take
@@ -41,10 +41,8 @@ from ..takes.layered import Track
 from ..viewer.handle_source import HandleSource
 from ..viewer.passes import Passes
 from ..viewer.playback import Playback
-from .layered import LayeredSession, Source, device_stations
-
-if TYPE_CHECKING:
-    from ..engine.skeleton import Pose
+from .layered import LayeredSession, Source, device_stations, layered_output
+from .viewer import TakePlayer
 
 #: How long "go" stays on screen after the pass's start (s).
 GO_SHOWN = 1.0
@@ -129,11 +127,28 @@ class LayeredSource(HandleSource):
                 s.step(0.0)
         return None  # every layer's handle comes through layer_handles
 
+    def world(self):
+        """A walking layer (paper §3.2): (the session's composed world pose, placement, stance key set).
+
+        The session walks the body (its :class:`~puppet.session.drivers.WalkingDriver`,
+        root motion and footfalls); the window shows that pose, not one of its own.
+        """
+        s = self.session
+        with self.lock:
+            view = s.walking_view()
+            if view is None:
+                return None
+            return s.pose.copy(), view[0], view[1]
+
     def layer_handles(self) -> dict[str, np.ndarray] | None:
         s = self.session
         out = {}
         with self.lock:
             rows = list(zip(s.bindings, s.handles.copy()))
+            view = s.walking_view()
+        if view is not None:  # the handles are in the walking character's frame: the window's are in the world
+            world = world_points(view[0], np.array([h for _, h in rows]).reshape(-1, 3))
+            rows = [(b, world[i]) for i, (b, _) in enumerate(rows)]
         for b, h in rows:
             if b.source.device is None and b.layer not in s.playback:
                 continue  # a mouse layer: the editor's handle is the one
@@ -146,6 +161,9 @@ class LayeredSource(HandleSource):
     def handle_moved(self, layer: str, handle: np.ndarray) -> None:
         s = self.session
         with self.lock:
+            view = s.walking_view()
+            if view is not None:  # the window's handle is in the world, the session's in the walker's frame
+                handle = local_points(view[0], np.asarray(handle, dtype=np.float64).reshape(1, 3))[0]
             for b in s.bindings:
                 if b.layer == layer and b.source.device is None and layer not in s.playback:
                     s.set_handle(layer, handle)
@@ -208,7 +226,9 @@ class LayeredPlayback(Playback, Passes):
         #: The last pass written (or the take given), played by Play.
         self.take: Take | None = over
         self._t0 = float(over.times[0]) if over is not None and len(over) else 0.0
-        self._poses: tuple[Take, Pose] | None = None
+        self._played: TakePlayer | None = None
+        #: A live output told ``record_start`` / ``record_stop`` (the window's Send toggle), or None.
+        self.output = None
 
     # -- Passes ------------------------------------------------------------------------
     @property
@@ -275,6 +295,8 @@ class LayeredPlayback(Playback, Passes):
             s.rebind(playback)
             s.start_pass(layers, preroll=self.preroll, count_in=COUNT_IN)
         self.state = "recording"
+        if self.output is not None:
+            self.output.event("record_start", str(next_free_path(self.take_path)))
 
     def stop(self) -> None:
         s = self.session
@@ -285,6 +307,8 @@ class LayeredPlayback(Playback, Passes):
                 take = s.finish_pass(path, over=self.over_take, meta=meta)
                 s.rebind({})  # every layer from its device again
             self.takes.append(path)
+            if self.output is not None:
+                self.output.event("record_stop", str(path))
             self.take = self.over_take = take
             self._over_name = path.name
             self._t0 = float(take.times[0]) if len(take) else 0.0
@@ -309,25 +333,30 @@ class LayeredPlayback(Playback, Passes):
             self._advance(dt)
         return None
 
-    def layer_handles(self) -> dict[str, np.ndarray] | None:
-        if self.take is None or self.state not in ("playing", "paused"):
+    def _player(self) -> TakePlayer | None:
+        """The take played (composited once per take), as ``puppet replay`` plays it in the window."""
+        take = self.take
+        if take is None or self.state not in ("playing", "paused") or not len(take):
             return None
-        t = self._t0 + self._t
-        return {name: tr.sample_at([t])[0] for name, tr in tracks_of(self.take).items()}
+        if self._played is None or self._played.take is not take:
+            self._played = TakePlayer(take)
+        return self._played
+
+    def layer_handles(self) -> dict[str, np.ndarray] | None:
+        player = self._player()
+        if player is None:
+            return None
+        return player.layer_handles_at(self._t) or {name: tr.sample_at([self._t0 + self._t])[0]
+                                                    for name, tr in tracks_of(player.take).items()}
 
     def frame(self):
-        take = self.take
-        if take is None or self.state not in ("playing", "paused"):
-            return None
-        if self._poses is None or self._poses[0] is not take:
-            self._poses = (take, take.poses())  # composited once per take
-        i = int(np.clip(np.searchsorted(take.times, self._t0 + self._t), 0, len(take) - 1))
-        return self._poses[1][i], None, None
+        player = self._player()
+        return None if player is None else player.frame_at(self._t)
 
 
 def open_window(session: LayeredSession, on_message=None, title: str = "puppet live", over: Take | None = None,
                 over_name: str = "", take_path=None, record=None, preroll: float = 2.0, start: bool = False,
-                threaded: bool = True, **window_options):
+                threaded: bool = True, send=None, **window_options):
     """A :class:`~puppet.viewer.window.ViewerWindow` showing ``session``: its source, playback and passes wired.
 
     ``over``: the take the first pass plays over (``over_name``: its file name);
@@ -337,6 +366,10 @@ def open_window(session: LayeredSession, on_message=None, title: str = "puppet l
     Session notices go to ``on_message(text)`` and the window's status line.
     ``threaded``: a reader thread steps the session (:class:`LayeredSource`); close it
     with ``window.editor.handle_source.close()`` before closing the session.
+    ``send``: the panel's Send toggle (:class:`puppet.stream.control.SendControl`), or
+    None: while it is on, every composed frame of the session goes out (VMC / OSC, as
+    ``puppet live --headless --send`` sends them: :func:`~puppet.session.layered.layered_output`),
+    with ``record_start`` / ``record_stop`` around each pass.
     ``window_options`` go to the window (size, samples, visible).
     """
     from ..viewer.editor import Editor
@@ -360,6 +393,10 @@ def open_window(session: LayeredSession, on_message=None, title: str = "puppet l
         editor.status = text
 
     session.on_message = message
+    if send is not None:
+        with source.lock:  # the reader thread may be stepping the session
+            session.add_listener(layered_output(send, playback.rig))
+        editor.send = playback.output = send
     editor.playback = playback
     editor.passes = playback
     editor.handle_source = source

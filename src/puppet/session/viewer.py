@@ -21,6 +21,7 @@ import numpy as np
 from ..engine.mirror import walking_rigs
 from ..engine.placement import world_points
 from ..errors import PuppetError
+from ..layers import LayeredRig
 from ..takes import Take
 from ..viewer.handle_source import HandleSource
 from ..viewer.playback import Playback
@@ -57,6 +58,7 @@ class TakePlayer:
         self.duration = take.duration
         self._poses: Pose | None = None
         self._walk: tuple[np.ndarray, tuple[Rig, Rig]] | None = None  # (stance side per sample, key rigs)
+        self._layer_walk: tuple | None = None  # a layered take's (walking track, its two key sets), or (None, None)
 
     def handle_at(self, t: float) -> np.ndarray:
         """Handle (3,) metres, world frame, at ``t`` seconds (clamped to the take)."""
@@ -67,7 +69,11 @@ class TakePlayer:
         return world_points(placement[0], handle[0])
 
     def frame_at(self, t: float):
-        """(world pose, placement [x, z, heading] or None, key rig or None) shown at ``t`` seconds."""
+        """(world pose, placement [x, z, heading] or None, key rig or None) shown at ``t`` seconds.
+
+        A layered take with a walking track: its placement at ``t`` and the walking
+        layer's key set of the foot then in stance.
+        """
         if self._poses is None:
             self._poses = self.take.poses()
             feet = self.take.walk_feet
@@ -80,12 +86,47 @@ class TakePlayer:
         if i > 0 and (self.take.times[i] - self.t0 - t) > (self.t0 + t - self.take.times[i - 1]):
             i -= 1
         pose = self._poses[i]
+        walking, key_rigs = self._walking_track()
+        if walking is not None:
+            at = [self.t0 + t]
+            return pose, walking.placements_at(at)[0], key_rigs[int(walking.sides_at(at)[0])]
         if self._walk is None:
             return pose, None, None
         side, key_rigs = self._walk
         placements = self.take.placements
         assert placements is not None  # a walk is only set up for a take with placements
         return pose, placements[i].copy(), key_rigs[side[i]]
+
+    def _walking_track(self) -> tuple:
+        """A layered take's (walking track, its two key sets, made once), or (None, None)."""
+        if self._layer_walk is None:
+            from ..takes.layered import walking_rigs_of
+
+            found = None
+            for tr in self.take.tracks or ():
+                if tr.placements is not None and len(tr.times):
+                    rig = self.take.final_rig()
+                    layer_rig = rig.layer(tr.layer).rig if isinstance(rig, LayeredRig) else rig
+                    found = (tr, walking_rigs_of(layer_rig, tr))
+                    break
+            self._layer_walk = found or (None, None)
+        return self._layer_walk
+
+    def layer_handles_at(self, t: float) -> dict[str, np.ndarray] | None:
+        """A layered take: every layer's handle (3,) metres at ``t`` seconds, in the world; None for a plain take.
+
+        A walking track's placement carries the handles, which its take holds in the
+        walking character's frame, into the world (where the viewer draws them).
+        """
+        if self.take.tracks is None:
+            return None
+        at = [self.t0 + min(max(float(t), 0.0), self.duration)]
+        out = {tr.layer: tr.sample_at(at)[0] for tr in self.take.tracks if len(tr.times)}
+        walking, _ = self._walking_track()
+        if walking is not None:
+            placement = walking.placements_at(at)[0]
+            out = {name: world_points(placement, h) for name, h in out.items()}
+        return out
 
     @property
     def path(self) -> np.ndarray:
@@ -231,10 +272,9 @@ class SessionPlayback(Playback):
     def layer_handles(self):
         """A layered take while playing or paused: every layer's handle at its track now, else None."""
         player = self.player
-        if player is None or player.take.tracks is None or self.state not in ("playing", "paused"):
+        if player is None or self.state not in ("playing", "paused"):
             return None
-        t = player.t0 + min(max(self._t, 0.0), player.duration)
-        return {tr.layer: tr.sample_at([t])[0] for tr in player.take.tracks if len(tr.times)}
+        return player.layer_handles_at(self._t)
 
     def frame(self):
         """While playing or paused: the take's own (pose, placement, key rig) now, else None."""

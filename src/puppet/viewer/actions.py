@@ -87,6 +87,14 @@ class Actions:
         self.window.editor.delete_layer()
 
     @_action
+    def move_layer_down(self) -> None:
+        self.window.editor.move_layer(step=1)
+
+    @_action
+    def move_layer_up(self) -> None:
+        self.window.editor.move_layer(step=-1)
+
+    @_action
     def toggle_mask_edit(self) -> None:
         self.window.editor.toggle_mask_edit()
 

@@ -240,6 +240,8 @@ class Editor(LayerEditing):
                 self.pose = self.rig.pose_at(self.handle)
                 self.posed = False
             return
+        if self.walking is not None:
+            return  # a walking layer: the source composes the pose (root motion, footfalls), see update()
         if any(len(x.rig) for x in self.layered.active()) and not (self.posed and not len(self.rig)):
             self.pose = self.layered.pose_at(self.handles())
             self.posed = False
@@ -261,6 +263,9 @@ class Editor(LayerEditing):
         """What to draw now."""
         path = self.playback.path
         walking = self.walking
+        # Walking: the keys drawn are the stance foot's key set for the walking layer, a layer's own
+        # keys (in the character's frame, placed with it) for the others.
+        key_rig = None if walking is None or not (self.single_layer or self.layer.walk) else walking[2]
         return build_scene(
             self.rig,
             self.handle,
@@ -270,7 +275,7 @@ class Editor(LayerEditing):
             selected_joint=self.selected_joint,
             hover_joint=self.hover_joint,
             placement=None if walking is None else walking[1],
-            key_rig=None if walking is None else walking[2],
+            key_rig=key_rig,
             ghosts=self.take_view.ghosts,
             **self.layer_scene(),
         )
@@ -392,13 +397,26 @@ class Editor(LayerEditing):
 
     # -- keys -----------------------------------------------------------------------
     def set_key(self) -> int:
-        """Bind the displayed pose to the handle's position (replacing a key there)."""
+        """Bind the displayed pose to the handle's position (replacing a key there).
+
+        While a layered rig walks, a key of another layer goes where its handle is in the
+        character's frame (where the layer is evaluated); the walking layer's own keys
+        are not set (its handle is planted: :class:`~puppet.errors.PuppetError`).
+        """
+        at = self.handle
+        if self.walking is not None and not self.single_layer:
+            if self.layer.walk:
+                raise PuppetError("keys are not set on the walking layer while it walks (its handle is planted); "
+                                  "edit the walking rig with `puppet edit walk`")
+            from ..engine.placement import local_points
+
+            at = local_points(self.walking[1], at)
         self._push()
-        i = self.rig.set_key(self.handle, self.pose)
+        i = self.rig.set_key(at, self.pose)
         self.selected_key = i
         self.posed = False
         self.evaluate()
-        self.status = f"{key_label(i)} set at {_fmt(self.handle)}"
+        self.status = f"{key_label(i)} set at {_fmt(at)}"
         return i
 
     def delete_key(self, i: int | None = None) -> bool:

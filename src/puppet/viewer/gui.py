@@ -58,6 +58,8 @@ class Panel:
         self.layer_list = LayerList(self)
         #: The count-in text drawn over the view in the last frame (None: none), for tests.
         self.shown_count_in: str | None = None
+        #: The first column of the help overlay as last drawn (F1), for tests.
+        self.help_shown: list[str] = []
 
     # -- input state ------------------------------------------------------------------
     def wants_mouse(self) -> bool:
@@ -310,6 +312,7 @@ class Panel:
         """The Send toggle: stream the pose to other programs (VMC / OSC), with its target."""
         imgui = self.imgui
         changed, on = imgui.checkbox("Send", send.enabled)
+        self._remember("Send")
         if changed:
             send.set_enabled(on)
         imgui.same_line()
@@ -331,6 +334,10 @@ class Panel:
         if changed and new != idx:
             self._apply(lambda: self.window.editor.set_setting(setting or label, options[new]))
 
+    def help_rows(self) -> tuple[tuple[str, str], ...]:
+        """Rows the help overlay shows after the shortcut table (a window's own keys); none here."""
+        return ()
+
     def _help(self) -> None:
         imgui = self.imgui
         w, h = self.window.size
@@ -345,14 +352,14 @@ class Panel:
                 imgui.text(label)
                 imgui.table_next_column()
                 imgui.text(text)
-            for s in SHORTCUTS:
-                if not s.label:
-                    continue
+            rows = [(s.label, s.description) for s in SHORTCUTS if s.label]
+            for label, text in rows + list(self.help_rows()):
                 imgui.table_next_row()
                 imgui.table_next_column()
-                imgui.text(s.label)
+                imgui.text(label)
                 imgui.table_next_column()
-                imgui.text(s.description)
+                imgui.text(text)
+            self.help_shown = [label for label, _ in list(MOUSE_HELP) + rows + list(self.help_rows())]
             imgui.end_table()
         imgui.end()
         if still_open is False:

@@ -18,13 +18,15 @@ A plain rig is one layer named ``main`` that masks every joint; while it stays
 that way the editor shows and evaluates it exactly as a plain rig, and saves it as
 one (version 1, byte for byte as before).
 
-This is a mixin of :class:`~puppet.viewer.editor.Editor`: it uses the editor's
-``layered``, ``layer``, ``_handles``, ``pose``, ``posed``, ``status``, ``fail``,
-``_push``, ``evaluate`` and ``selected_key``.
+This is the base class of :class:`~puppet.viewer.editor.Editor`: it uses the editor's
+``layered``, ``layer``, ``_handles``, ``pose``, ``posed``, ``status`` and
+``selected_key``, and declares what it needs the editor to define (``fail``,
+``_push``, ``evaluate``, ``handle_source``, ``_default_handle``) as abstract methods.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,8 +76,12 @@ class LayersSnapshot:
     handles: dict[Layer, np.ndarray]
 
 
-class LayerEditing:
-    """Layer commands of the :class:`~puppet.viewer.editor.Editor` (see the module docstring)."""
+class LayerEditing(ABC):
+    """Layer commands of the :class:`~puppet.viewer.editor.Editor` (see the module docstring).
+
+    An abstract base: what it needs of its host and does not define itself is declared
+    abstract below (:class:`~puppet.viewer.editor.Editor` defines every one).
+    """
 
     layered: LayeredRig
     layer: Layer
@@ -95,13 +101,28 @@ class LayerEditing:
         return self.layered.skeleton
 
     # Provided by the Editor.
-    @property
-    def handle_source(self) -> HandleSource | None: ...
-
-    def _push(self) -> None: ...
-    def evaluate(self) -> None: ...
-    def fail(self, text: str) -> None: ...
     status: str
+
+    @property
+    @abstractmethod
+    def handle_source(self) -> HandleSource | None:
+        """What drives the handles live (its :meth:`~puppet.viewer.handle_source.HandleSource.source_choices`)."""
+
+    @abstractmethod
+    def _push(self) -> None:
+        """Keep the state as an undo step."""
+
+    @abstractmethod
+    def evaluate(self) -> None:
+        """Compose the pose from every layer at its handle."""
+
+    @abstractmethod
+    def fail(self, text: str) -> None:
+        """Report a command that could not be done."""
+
+    @abstractmethod
+    def _default_handle(self, rig=None, offset: int = 0) -> np.ndarray:
+        """Where a layer's handle starts (3,) metres: its first key, else beside the others (``offset``)."""
 
     # -- state ------------------------------------------------------------------------
     @property
@@ -116,9 +137,6 @@ class LayerEditing:
     def _load_layers(self) -> None:
         """Give every layer a handle: at its first key, else side by side in front of the character."""
         self._handles = {x: self._default_handle(x.rig, i) for i, x in enumerate(self.layered.layers)}
-
-    def _default_handle(self, rig=None, offset: int = 0) -> np.ndarray:  # the Editor's
-        raise NotImplementedError
 
     def _file_state(self) -> tuple:
         """What the rig file holds (compared with the saved state for :attr:`dirty`)."""
@@ -188,7 +206,8 @@ class LayerEditing:
     def _locked(self) -> bool:
         """While a pass is recorded the layer list and sources stay as they are (says so)."""
         if self.passes is not None and self.passes.take_time is not None:
-            self.fail("a pass is being recorded: stop it (R) before adding, deleting, renaming or rebinding layers")
+            self.fail("a pass is being recorded: stop it (R) before adding, deleting, renaming, moving or "
+                      "rebinding layers")
             return True
         return False
 
@@ -273,6 +292,34 @@ class LayerEditing:
         if ok:
             self._handles.pop(x, None)
         return ok
+
+    def move_layer(self, layer: Layer | str | None = None, step: int = 1) -> bool:
+        """Move ``layer`` (default the selected one) ``step`` places along the list (+1: over the next layer).
+
+        The list is lowest first and composed in that order, so a layer later in the
+        list overrides the ones before it where their masks overlap: +1 moves a layer
+        one row down the list (over its neighbour), -1 one row up (under it). Layers
+        shown in their place's colour keep the colour they had (it is then written into
+        the rig file). One undo step.
+        """
+        x = self._layer(self.layer if layer is None else layer)
+        lr = self.layered
+        i = lr.layers.index(x)
+        to = i + int(step)
+        if not 0 <= to < len(lr):
+            self.fail(f"layer {x.name} is already the {'last' if step > 0 else 'first'} layer of the list")
+            return False
+        if self._locked():
+            return False
+
+        def change():
+            for y in lr.layers:
+                if y.color is None:
+                    y.color = lr.color_of(y)
+            lr.move_layer(x.name, to)
+
+        return self._checked(change, f"layer {x.name} moved {'down' if step > 0 else 'up'} the list: "
+                                     f"{to + 1} of {len(lr)}, composed over {to} layer{'s' if to != 1 else ''}")
 
     def set_solo(self, layer: Layer | str | None) -> bool:
         """Hear only ``layer`` (None: every unmuted layer)."""
@@ -398,6 +445,9 @@ class LayerEditing:
         for i, x in enumerate(snap.order):
             if x not in lr.layers:
                 lr.insert_layer(i, x)
+        for i, x in enumerate(snap.order):  # a layer moved up or down goes back to its place
+            if lr.layers[i] is not x:
+                lr.move_layer(x.name, i)
         for x in snap.order:
             st = snap.states[x]
             if x.mode != st.mode:

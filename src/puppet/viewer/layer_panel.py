@@ -3,13 +3,15 @@
 Drawn by :class:`~puppet.viewer.gui.Panel` as a window of its own at the top right of
 the 3D view ("Layers", folded to its title bar for a plain rig). Each row is a layer,
 lowest first, with its colour, name, key count and mask size; the check boxes beside
-it mute it (M) or hear it alone (S). Under the list, the selected layer's name, the
+it mute it (M) or hear it alone (S); Move up / Move down change its place (a layer
+later in the list overrides the ones before it). Under the list, the selected layer's name, the
 handle source that drives it live (:data:`puppet.layers.SOURCE_HELP`), its mode and
 colour, and the mask-editing toggle. Every change goes through the editor's layer
 commands (:class:`~puppet.viewer.layer_edit.LayerEditing`), so each is one undo step.
 Item rectangles go to the panel's ``rects`` (``layer NAME``, ``mute NAME``, ``solo
 NAME``, ``layer name``, ``source``, ``mode``, ``Rename``, ``Add layer``, ``Delete
-layer``, ``Edit mask``, and ``Layers``: the whole window) for tests that click them.
+layer``, ``Edit mask``, ``Move up``, ``Move down``, and ``Layers``: the whole window)
+for tests that click them.
 """
 
 from __future__ import annotations
@@ -130,6 +132,12 @@ class LayerList:
         imgui.same_line()
         panel._button("Done" if ed.mask_editing else "Edit mask", "toggle_mask_edit", panel._tip("toggle_mask_edit"))
         panel.rects["Edit mask"] = panel.rects["Done" if ed.mask_editing else "Edit mask"]
+        at = lr.layers.index(ed.layer)
+        keys = panel._tip("move_layer_down")  # "shortcut: Ctrl+] / Ctrl+["
+        panel._button("Move up", "move_layer_up", f"under the layer above it in the list ({keys})", enabled=at > 0)
+        imgui.same_line()
+        panel._button("Move down", "move_layer_down", f"over the layer below it in the list: it wins where their "
+                      f"masks overlap ({keys})", enabled=at < len(lr) - 1)
         x = ed.layer
         if self._named is not x:
             self._named, self.name_text = x, x.name

@@ -17,6 +17,7 @@ from __future__ import annotations
 from .gui import PANEL_WIDTH, Panel
 from .renderer import Renderer
 from .scene_editor import SceneEditor
+from .shortcuts import SCENE_HELP
 from .window import ViewerWindow
 
 #: Width of the character list window (pixels), to the right of the panel.
@@ -119,6 +120,9 @@ class SceneWindow(ViewerWindow):
 
 class ScenePanel(Panel):
     """The panel, plus a "Characters" list selecting who the panel edits."""
+
+    def help_rows(self) -> tuple[tuple[str, str], ...]:
+        return SCENE_HELP
 
     def _panel(self) -> None:
         super()._panel()

@@ -39,6 +39,9 @@ SHORTCUTS: tuple[Shortcut, ...] = (
     Shortcut("DELETE", "Ctrl+Del", "delete_layer", "Delete the selected layer", ctrl=True),
     Shortcut("RIGHT_BRACKET", "] / [", "next_layer", "Select the next / previous layer"),
     Shortcut("LEFT_BRACKET", "", "previous_layer", ""),
+    Shortcut("RIGHT_BRACKET", "Ctrl+] / Ctrl+[", "move_layer_down",
+             "Move the selected layer down / up the list (over / under its neighbour)", ctrl=True),
+    Shortcut("LEFT_BRACKET", "", "move_layer_up", "", ctrl=True),
     Shortcut("M", "M", "toggle_mask_edit", "Mask editing on / off: click parts to put them in the layer"),
     Shortcut("R", "R", "record", "Record the handle's path / stop recording"),
     Shortcut("SPACE", "Space", "play", "Play / pause the recorded path"),
@@ -76,6 +79,12 @@ MOUSE_HELP: tuple[tuple[str, str], ...] = (
     ("Middle / Shift+right", "pan"),
     ("Wheel", "zoom"),
     ("Drop a file", "open that rig"),
+)
+
+#: The scene window's keys (``puppet edit SCENE``), shown in its help after :data:`SHORTCUTS`.
+SCENE_HELP: tuple[tuple[str, str], ...] = (
+    ("C / Shift+C", "Select the next / previous character"),
+    ("Click a character", "select it (and drag what was hit)"),
 )
 
 #: (glfw key code, ctrl, shift) → action name
