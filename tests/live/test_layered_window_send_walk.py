@@ -238,3 +238,38 @@ def test_a_walking_layered_take_plays_back_in_the_window_placed_where_it_walked(
         np.testing.assert_allclose(ed.handle_of(tr.layer), world_points(placement, tr.sample_at(at)[0]), atol=1e-9)
     np.testing.assert_allclose(ed.scene().worlds[0, :3, 3], ed.pose.root, atol=1e-12)
     assert np.hypot(ed.pose.root[0], ed.pose.root[2]) > 0.5
+
+
+@pytest.mark.slow
+def test_cli_live_with_a_layered_rig_and_send_opens_the_window_sending(sims, live_display, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    sim = sims(stations=(1, 2), limit=1000000)
+    rig = tmp_path / "duet.json"
+    _layered().save(rig)
+    env = {**os.environ, "DISPLAY": live_display, "XDG_CONFIG_HOME": str(tmp_path / "config")}
+    with Receiver() as osc:
+        log = tmp_path / "err.txt"
+        with open(log, "w") as err:
+            # Once refused ("runs --headless"): now the window, its Send toggle on for the --send target.
+            proc = subprocess.Popen([sys.executable, "-m", "puppet", "live", "--rig", str(rig), "--device",
+                                     f"tracker:fastrak:{sim.path}", "--send", f"osc://127.0.0.1:{osc.port}"],
+                                    stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=tmp_path)
+            try:
+                got = osc.wait(30, timeout=120)
+                assert proc.poll() is None, log.read_text()
+            finally:
+                proc.send_signal(signal.SIGTERM)
+                proc.wait(timeout=60)
+        assert got >= 30, log.read_text()
+        assert proc.returncode == 0, log.read_text()
+        _settled(osc)
+        packets = osc.packets()
+    text = log.read_text()
+    assert f"sending to osc://127.0.0.1:{osc.port}" in text
+    frames = [p for p in packets if type(p).__name__ == "OscBundle"]
+    assert len(frames) >= 30 and {"r_elbow", "spine"} <= set(_joints(frames[-1]))
+    assert [p.params for p in packets if type(p).__name__ == "OscMessage"] == [["end"]]
