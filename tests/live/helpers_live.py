@@ -1,17 +1,19 @@
-"""Shared helpers for the live-session tests: the shipped logs, a transport that gets unplugged, and the two-layer
-wave rig with the loop that steps a layered session (the fixtures are in ``conftest.py``)."""
+"""Shared helpers for the live-session tests: the shipped logs, a transport that gets unplugged, the two-layer
+wave rig with the loop that steps a layered session, and a walking body with the device that steers it (the
+fixtures are in ``conftest.py``)."""
 
 from __future__ import annotations
 
 import copy
 import errno
+import math
 import time
 from pathlib import Path
 
 import numpy as np
 
 from puppet.devices import registry
-from puppet.devices.base import Chunk, Device, DeviceInfo, Transport
+from puppet.devices.base import Chunk, Device, DeviceInfo, Parser, Sample, Transport
 from puppet.devices.config import DEFAULTS
 from puppet.devices.devlog import LogReader
 from puppet.layers import LayeredRig
@@ -137,3 +139,72 @@ def run_until(session, until, max_time=10.0) -> None:
     deadline = time.monotonic() + max_time
     while not until() and time.monotonic() < deadline:
         session.step(0.01)
+
+
+class RealTimePath(Transport):
+    """Steering positions along a path at ``rate`` Hz in real time (host-clock stamps), then the end."""
+
+    finite = True
+
+    def __init__(self, path, seconds=3.5, rate=120.0):
+        self.path, self.seconds, self.rate = path, seconds, rate
+        self.i = 0
+        self.start = None
+
+    def open(self):
+        pass
+
+    def read(self, timeout):
+        now = time.monotonic()
+        if self.start is None:
+            self.start = now
+        t = self.i / self.rate
+        if t > self.seconds:
+            raise EOFError
+        due = self.start + t
+        if due > now + timeout:
+            time.sleep(max(timeout, 0.0))
+            return None
+        time.sleep(max(due - now, 0.0))
+        self.i += 1
+        return Chunk(due, np.asarray(self.path(t), dtype=np.float64).tobytes())
+
+    def close(self):
+        pass
+
+
+class PositionParser(Parser):
+    """The positions :class:`RealTimePath` sends, as tracker samples."""
+
+    protocol = "test-positions"
+
+    def feed(self, chunk):
+        return [Sample(t=chunk.t, kind="tracker", position=np.frombuffer(chunk.data, dtype=np.float64).copy())]
+
+
+def steering(path, **kw) -> Device:
+    """An opened device steering along ``path(t) -> (x, y, z)`` metres in real time (see :class:`RealTimePath`)."""
+    info = DeviceInfo(kind="tracker", spec="test:steer", model="steering path")
+    return Device(info, RealTimePath(path, **kw), PositionParser()).open()
+
+
+def ahead_then_left(t):
+    # 1 m/s straight ahead (+Z), then a left-hand arc of radius 2 m.
+    if t < 2.0:
+        return (0.0, 1.0, t)
+    a = (t - 2.0) / 2.0
+    return (2.0 - 2.0 * math.cos(a), 1.0, 2.0 + 2.0 * math.sin(a))
+
+
+def walk_and_wave() -> LayeredRig:
+    """The built-in walk rig as the walking body (device 1), the wave rig's right arm on top (device 2)."""
+    walk, wave = load_rig("walk"), load_rig("wave")
+    lr = LayeredRig(walk.skeleton)
+    body = lr.add_layer("body", None, source="device=1")
+    body.rig = walk.copy()
+    body.walk = True
+    arm = lr.add_layer("arm", ARM, source="device=2")
+    for key in wave.keys:
+        arm.rig.set_key(key.position * 0.5, key.pose)
+    lr.check()
+    return lr

@@ -7,86 +7,18 @@ slide (measured as the single-rig walk tests do: ≤ 1 mm per stance).
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 import pytest
 
-from live.helpers_live import ARM, TRACKER_CONFIG
+from live.helpers_live import ARM, TRACKER_CONFIG, ahead_then_left, steering, walk_and_wave
 from puppet import devices, rigs
-from puppet.devices.base import Chunk, Device, DeviceInfo, Parser, Sample, Transport
 from puppet.layers import LayeredRig, LayerError
 from puppet.session.layered import LayeredSession
 from puppet.takes import Take
 
 FEET = ("l_ankle", "r_ankle")
-
-
-class RealTimePath(Transport):
-    """Steering positions along a path at ``rate`` Hz in real time (host-clock stamps), then the end."""
-
-    finite = True
-
-    def __init__(self, path, seconds=3.5, rate=120.0):
-        self.path, self.seconds, self.rate = path, seconds, rate
-        self.i = 0
-        self.start = None
-
-    def open(self):
-        pass
-
-    def read(self, timeout):
-        now = time.monotonic()
-        if self.start is None:
-            self.start = now
-        t = self.i / self.rate
-        if t > self.seconds:
-            raise EOFError
-        due = self.start + t
-        if due > now + timeout:
-            time.sleep(max(timeout, 0.0))
-            return None
-        time.sleep(max(due - now, 0.0))
-        self.i += 1
-        return Chunk(due, np.asarray(self.path(t), dtype=np.float64).tobytes())
-
-    def close(self):
-        pass
-
-
-class PositionParser(Parser):
-    protocol = "test-positions"
-
-    def feed(self, chunk):
-        return [Sample(t=chunk.t, kind="tracker", position=np.frombuffer(chunk.data, dtype=np.float64).copy())]
-
-
-def steering(path, **kw) -> Device:
-    info = DeviceInfo(kind="tracker", spec="test:steer", model="steering path")
-    return Device(info, RealTimePath(path, **kw), PositionParser()).open()
-
-
-def ahead_then_left(t):
-    # 1 m/s straight ahead (+Z), then a left-hand arc of radius 2 m.
-    if t < 2.0:
-        return (0.0, 1.0, t)
-    a = (t - 2.0) / 2.0
-    return (2.0 - 2.0 * math.cos(a), 1.0, 2.0 + 2.0 * math.sin(a))
-
-
-def walk_and_wave() -> LayeredRig:
-    """The built-in walk rig as the walking body (device 1), the wave rig's right arm on top (device 2)."""
-    walk, wave = rigs.load("walk"), rigs.load("wave")
-    lr = LayeredRig(walk.skeleton)
-    body = lr.add_layer("body", None, source="device=1")
-    body.rig = walk.copy()
-    body.walk = True
-    arm = lr.add_layer("arm", ARM, source="device=2")
-    for key in wave.keys:
-        arm.rig.set_key(key.position * 0.5, key.pose)
-    lr.check()
-    return lr
 
 
 def stance_slide(sk, poses, sides) -> float:
