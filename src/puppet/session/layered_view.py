@@ -333,6 +333,10 @@ class LayeredPlayback(Playback, Passes):
             self._advance(dt)
         return None
 
+    def shown_take(self) -> Take | None:
+        """The last pass (or the take given) while not recording: the whole-take view shows it."""
+        return None if self.state == "recording" else self.take
+
     def _player(self) -> TakePlayer | None:
         """The take played (composited once per take), as ``puppet replay`` plays it in the window."""
         take = self.take

@@ -276,6 +276,10 @@ class SessionPlayback(Playback):
             return None
         return player.layer_handles_at(self._t)
 
+    def shown_take(self) -> Take | None:
+        """The take loaded for playback (None while recording)."""
+        return None if self.player is None or self.state == "recording" else self.player.take
+
     def frame(self):
         """While playing or paused: the take's own (pose, placement, key rig) now, else None."""
         if self.player is None or self.state not in ("playing", "paused"):
