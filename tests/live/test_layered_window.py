@@ -131,8 +131,8 @@ def test_a_layer_added_in_the_window_is_bound_to_the_device(sims, windows):
     np.testing.assert_allclose(ed.handle_of("head"), ed.handle_of("arm"))  # both on station 2
     # A station the tracker lacks: the layer holds, and the window says why.
     assert ed.set_source(new, "station=9")
-    win.frame(1 / 60)
-    assert "no station 9" in ed.status and "holds" in ed.status
+    _frames(win, lambda: "no station 9" in ed.status)  # once the reader thread has bound the layers again
+    assert "holds" in ed.status
     assert session.bindings[2].source.device is None
 
 
