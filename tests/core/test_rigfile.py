@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -126,6 +127,32 @@ def test_api_errors_name_the_argument(wave):
         wave.smoothing = -1
     with pytest.raises(ValueError, match="kernel"):
         wave.kernel = "gauss"
+
+
+def test_single_queries_take_any_float64_vector_and_name_every_bad_one(wave):
+    """world_at / pose_at / masked_at hand float64 vectors to the kernel as they are: any strides, read-only."""
+    x = np.array([0.05, 1.3, 0.42])
+    want = wave.world_at(x)
+    strided = np.array([0.05, 9.0, 1.3, 9.0, 0.42])[::2]
+    frozen = x.copy()
+    frozen.flags.writeable = False
+    for same in (x.tolist(), tuple(x), strided, frozen, x.astype(">f8")):
+        np.testing.assert_array_equal(wave.world_at(same), want)
+        np.testing.assert_array_equal(wave.pose_at(same).rotations, wave.pose_at(x).rotations)
+        np.testing.assert_array_equal(wave.masked_at(same)[1], wave.masked_at(x)[1])
+    shapes = {"(2,)": [0.0, 1.0], "(4,)": np.zeros(4), "(3, 1)": np.zeros((3, 1)), "(1, 3)": np.zeros((1, 3)),
+              "()": np.array(1.0), "(6,)": np.zeros(12)[::2]}
+    for query in (wave.world_at, wave.pose_at, wave.masked_at):
+        for shape, bad in shapes.items():
+            with pytest.raises(ValueError, match=rf"^position: must have shape \(3,\), got {re.escape(shape)}$"):
+                query(bad)
+        for bad in (np.array([0.0, np.inf, 0.0]), np.array([9.0, np.nan, 1.0, 2.0])[1:], [0, np.nan, 0]):
+            with pytest.raises(ValueError, match=r"^position: must be finite, got \["):
+                query(bad)
+        with pytest.raises(ValueError, match=r"^position: must be 3 numbers"):
+            query("abc")
+    # A bad query leaves the rig working.
+    np.testing.assert_array_equal(wave.world_at(x), want)
 
 
 def run_cli(*args):

@@ -702,8 +702,11 @@ def pose_one(x: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
     """Handle ``x`` (3,) → ``out`` (3 + 9m,): the root, then the m rotations row-major.
 
     Returns the number of joints whose orthonormalization did not converge (their
-    flags are left in ``ints``' tail, see :func:`flags`), or −1 if ``x`` is not finite.
+    flags are left in ``ints``' tail, see :func:`flags`), −1 if ``x`` is not finite, or
+    −2 if it is not 3 long (``x`` may be strided: see :func:`direct`).
     """
+    if x.shape[0] != 3:
+        return -2
     if not _finite3(x):
         return -1
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
@@ -718,6 +721,8 @@ def pose_one(x: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
 @_jit
 def world_one(x: Floats, floats: Floats, ints: Ints, world: Floats) -> int:
     """Handle ``x`` (3,) → world transforms (m, 4, 4) in place; returns as :func:`pose_one`."""
+    if x.shape[0] != 3:
+        return -2
     if not _finite3(x):
         return -1
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
@@ -729,6 +734,35 @@ def world_one(x: Floats, floats: Floats, ints: Ints, world: Floats) -> int:
     bad = _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, work[:size])
     _fk_into(root, rot, parents, offsets, world)
     return bad
+
+
+#: The argument types of a single query: a float64 handle of any strides (so any float64
+#: vector the caller is given serves as it is), the packed model, a C-contiguous output.
+_SINGLE_ARGS = (types.Array(types.float64, 1, "A"), types.Array(types.float64, 1, "C"),
+                types.Array(types.int64, 1, "C"))
+_direct: dict[str, Callable[..., int]] = {}
+
+
+def direct(name: str) -> Callable[..., int]:
+    """:func:`pose_one` or :func:`world_one` as its compiled function, called without numba's dispatch.
+
+    A call through numba's dispatcher works out every argument's type on every call
+    (about 1,000 instructions per array: a sixth of a single query); a single query's
+    argument types never change, so they are resolved once here. The caller must pass
+    exactly these types (the compiled function does not check them): a 1-D float64
+    handle (any strides; its length is checked inside), the packed model's float64 and
+    int64 buffers (:func:`_unpack`), and a C-contiguous float64 output, (3 + 9m,) for
+    ``pose_one``, (m, 4, 4) for ``world_one``. Compiles, or loads from the JIT cache, once.
+    """
+    fn = _direct.get(name)
+    if fn is None:
+        dispatcher = cast(Any, {"pose_one": pose_one, "world_one": world_one}[name])
+        if not hasattr(dispatcher, "get_overload"):  # NUMBA_DISABLE_JIT: plain Python functions
+            return cast("Callable[..., int]", dispatcher)
+        sig = (*_SINGLE_ARGS, types.Array(types.float64, 1 if name == "pose_one" else 3, "C"))
+        dispatcher.compile(sig)
+        fn = _direct[name] = dispatcher.get_overload(sig)
+    return fn
 
 
 def flags(ints: Ints) -> NDArray[np.bool_]:

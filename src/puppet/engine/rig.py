@@ -227,8 +227,14 @@ class Rig:
         self._model: rbf.RBFModel | None = None
         self._unit_model: rbf.RBFModel | None = None
         self._unconverged: tuple[str, ...] = ()
-        self._pack: tuple[np.ndarray, np.ndarray] | None = None
-        self._pack_revision = -1
+        self._pack: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=np.int64))
+        self._pack_revision = -1  # the pack is current when this equals self.revision
+        #: What a single query needs besides the pack (set with it): pose_one / world_one
+        #: as compiled functions (see :func:`_kernels.direct`) and the output shapes.
+        self._pose_one: Callable[..., int] = _kernels.pose_one
+        self._world_one: Callable[..., int] = _kernels.world_one
+        self._pose_shape = 0
+        self._world_shape = (0, 4, 4)
         self._rest = skeleton.rest_pose()
         self._mask: np.ndarray | None = None  # joint indices driven, None = every joint
 
@@ -511,7 +517,7 @@ class Rig:
 
     def _packed(self) -> tuple[np.ndarray, np.ndarray]:
         """(floats, ints) for the kernels, rebuilt when the rig changes."""
-        if self._pack is None or self._pack_revision != self.revision:
+        if self._pack_revision != self.revision:
             model = self._fitted()
             sk = self.skeleton
             # A masked rig packs only its joints (their parents/offsets are then unused:
@@ -527,6 +533,8 @@ class Rig:
             floats = np.concatenate([model.mu, model.centers.ravel(), model.dirs.ravel(), model.coef.ravel(),
                                      sk.offsets[idx].ravel()])
             self._pack = (floats, ints)
+            self._pose_one, self._world_one = _kernels.direct("pose_one"), _kernels.direct("world_one")
+            self._pose_shape, self._world_shape = 3 + 9 * m, (len(sk), 4, 4)
             self._pack_revision = self.revision
         return self._pack
 
@@ -540,13 +548,32 @@ class Rig:
             self._unconverged = tuple(self.skeleton.joints[idx[j]] for j in np.flatnonzero(~good))
 
     def _single_status(self, bad: int, ints: np.ndarray, position: ArrayLike) -> None:
-        """Act on a single-pose kernel's result: −1 = non-finite handle, > 0 = unconverged joints."""
+        """Act on a single-pose kernel's result: −2 = not 3 long, −1 = non-finite, > 0 = unconverged joints."""
         if not bad:
             self._unconverged = ()
+        elif bad == -2:
+            _vec3(position)  # raises the error naming the shape
+            raise AssertionError("unreachable: the kernel saw a wrong shape that _vec3 accepts")
         elif bad < 0:
             raise ValueError(f"position: must be finite, got {np.asarray(position).tolist()}")
         else:
             self._report(bad, _kernels.flags(ints))
+
+    def _single(self, fn: Callable[..., int], position: ArrayLike, pack: tuple[np.ndarray, np.ndarray],
+                out: np.ndarray) -> None:
+        """``out`` at handle ``position`` by ``fn``, the rig's compiled ``pose_one`` or ``world_one``.
+
+        The path of every live frame, so it takes as few Python steps as it can: a float64
+        vector goes to the compiled kernel as it is (the kernel checks its length and
+        finiteness), anything else through :func:`_vec3` first.
+        """
+        x = position if type(position) is np.ndarray and position.dtype is _F64 and position.ndim == 1 \
+            else _vec3(position)
+        bad = fn(x, pack[0], pack[1], out)
+        if bad:
+            self._single_status(bad, pack[1], position)
+        else:
+            self._unconverged = ()
 
     def masked_at(self, position: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """The masked joints only: (root (3,), rotations (k, 3, 3)) at handle ``position``.
@@ -554,34 +581,30 @@ class Rig:
         Row ``i`` of the rotations belongs to joint ``mask_indices[i]``. This is what a
         layer composes (no full pose is built). With IK, the IK-solved pose's rows.
         """
-        x = _vec3(position)
         if self._ik_index is not None:
-            pose = self.pose_at(x)
+            pose = self.pose_at(_vec3(position))
             idx = self._mask
             return pose.root, (pose.rotations if idx is None else pose.rotations[idx])
-        floats, ints = self._packed()
-        k = int(ints[3])
-        buf = np.empty(3 + 9 * k)
-        self._single_status(_kernels.pose_one(x, floats, ints, buf), ints, position)
-        return buf[:3], buf[3:].reshape(k, 3, 3)
+        pack = self._pack if self._pack_revision == self.revision else self._packed()
+        buf = np.empty(self._pose_shape)
+        self._single(self._pose_one, position, pack, buf)
+        return buf[:3], buf[3:].reshape(-1, 3, 3)
 
     def pose_at(self, position: ArrayLike) -> Pose:
         """The pose at handle ``position`` (3,), metres (joints outside the mask at rest)."""
-        x = _vec3(position)
-        floats, ints = self._packed()
-        k = int(ints[3])
-        buf = np.empty(3 + 9 * k)
-        self._single_status(_kernels.pose_one(x, floats, ints, buf), ints, position)
+        pack = self._pack if self._pack_revision == self.revision else self._packed()
+        buf = np.empty(self._pose_shape)
+        self._single(self._pose_one, position, pack, buf)
         if self._mask is None:
-            pose = _pose_raw(buf[:3], buf[3:].reshape(k, 3, 3))
+            pose = _pose_raw(buf[:3], buf[3:].reshape(-1, 3, 3))
         else:
             rot = self._rest.rotations.copy()
-            rot[self._mask] = buf[3:].reshape(k, 3, 3)
+            rot[self._mask] = buf[3:].reshape(-1, 3, 3)
             pose = _pose_raw(buf[:3], rot)
         if self._ik_index is not None:
             # IK from true rotations: the effector then sits on the target in the pose every
             # display and export shows (Pose.exact_rotations), not only in the paper's matrices.
-            pose = self._solve_ik(pose.exact_rotations(), x)
+            pose = self._solve_ik(pose.exact_rotations(), _vec3(position))
         return pose
 
     def poses_at(self, positions: ArrayLike) -> Pose:
@@ -627,10 +650,9 @@ class Rig:
         """World transforms (m, 4, 4) of every joint at handle ``position``."""
         if self._ik_index is not None or self._mask is not None:
             return self.skeleton.world(self.pose_at(position))
-        x = _vec3(position)
-        floats, ints = self._packed()
-        world = np.empty((len(self.skeleton), 4, 4))
-        self._single_status(_kernels.world_one(x, floats, ints, world), ints, position)
+        pack = self._pack if self._pack_revision == self.revision else self._packed()
+        world = np.empty(self._world_shape)
+        self._single(self._world_one, position, pack, world)
         return world
 
     def worlds_at(self, positions: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
@@ -889,6 +911,9 @@ def _character_file(ch: dict[str, Any], source: object, keys: Any) -> Skeleton:
         print(f"{source}: character file {path} has changed since the rig was made "
               "(all the keys' joints still exist)", file=sys.stderr)
     return skeleton
+
+
+_F64 = np.dtype(np.float64)
 
 
 def _vec3(position: ArrayLike) -> np.ndarray:
