@@ -56,6 +56,27 @@ def test_polar_is_the_nearest_rotation(rng):
     np.testing.assert_allclose(got, u @ (d[:, :, None] * vt), atol=1e-9)
 
 
+@pytest.mark.parametrize("method", ["paper", "polar"])
+def test_a_take_sized_batch_in_parallel_equals_the_serial_one_exactly(rng, method):
+    # Past PARALLEL_FROM × CHUNK matrices the work is split over threads; every matrix is
+    # done alone, so the split must not change a single bit (degenerate ones included).
+    from puppet.engine import _kernels
+
+    n = _kernels.PARALLEL_FROM * _kernels.CHUNK + 37  # a ragged last block
+    mats = blended(rng, n)
+    mats[::997] = rng.normal(size=mats[::997].shape)  # far from any rotation
+    mats[5] = 0.0
+    mats[6] = -np.eye(3)  # a reflection
+    code = {"paper": _kernels.METHOD_PAPER, "polar": _kernels.METHOD_POLAR}[method]
+    serial, parallel = mats.copy(), mats.copy()
+    ok_s, ok_p = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
+    _kernels._orthonormalize_serial(serial, code, ok_s)
+    _kernels.orthonormalize_many(parallel, code, ok_p)
+    assert np.array_equal(serial, parallel)
+    assert np.array_equal(ok_s, ok_p)
+    assert not np.array_equal(serial, mats)  # something was done
+
+
 @pytest.mark.slow
 def test_reflections_get_the_nearest_rotation_without_lapack(tmp_path):
     """det ≤ 0 matrices (the SVD-with-sign-fix case) are served without SciPy/LAPACK.

@@ -167,12 +167,14 @@ def _polar_into(m: Floats) -> None:
         c22 = x00 * x11 - x01 * x10
         det = x00 * c00 + x01 * c01 + x02 * c02
         nx = x00 * x00 + x01 * x01 + x02 * x02 + x10 * x10 + x11 * x11 + x12 * x12 + x20 * x20 + x21 * x21 + x22 * x22
-        if not (det > 1e-12 * nx ** 1.5):
+        # Powers as square roots: libm's pow costs several times a square root, and
+        # this loop runs for every joint of every frame a display or export shows.
+        if not (det > 1e-12 * nx * math.sqrt(nx)):
             _polar_general_into(m)
             return
         ni = (c00 * c00 + c01 * c01 + c02 * c02 + c10 * c10 + c11 * c11 + c12 * c12 + c20 * c20 + c21 * c21
               + c22 * c22) / (det * det)
-        g = (ni / nx) ** 0.25 if it < 6 else 1.0
+        g = math.sqrt(math.sqrt(ni / nx)) if it < 6 else 1.0
         h = 0.5 * g
         k = 0.5 / (g * det)
         n00, n01, n02 = h * x00 + k * c00, h * x01 + k * c01, h * x02 + k * c02
@@ -358,12 +360,12 @@ def orthonormalize_lanes(w: Floats, nl: int, method: int, m: Floats) -> int:
 
 
 @_jit
-def orthonormalize_many(mats: Floats, method: int, ok: Flags) -> None:
-    """In place over (K, 3, 3); ``ok[i]`` False where the paper's iteration did not converge."""
+def _orthonormalize_range(mats: Floats, start: int, stop: int, method: int, ok: Flags) -> None:
+    """Matrices start..stop of ``mats`` in place, LANES at a time (see :func:`orthonormalize_many`)."""
     w = np.empty(LANE_ROWS * LANES)
     m = np.empty((3, 3))
-    for i0 in range(0, mats.shape[0], LANES):
-        nl = min(LANES, mats.shape[0] - i0)
+    for i0 in range(start, stop, LANES):
+        nl = min(LANES, stop - i0)
         for ln in range(LANES):
             for e in range(9):
                 w[e * LANES + ln] = mats[i0 + ln, e // 3, e % 3] if ln < nl else _IDENTITY[e]
@@ -372,6 +374,33 @@ def orthonormalize_many(mats: Floats, method: int, ok: Flags) -> None:
             for e in range(9):
                 mats[i0 + ln, e // 3, e % 3] = w[_OUT + e * LANES + ln]
             ok[i0 + ln] = w[_STATUS + ln] > 0.0
+
+
+@_jit
+def _orthonormalize_serial(mats: Floats, method: int, ok: Flags) -> None:
+    _orthonormalize_range(mats, 0, mats.shape[0], method, ok)
+
+
+@_pjit
+def _orthonormalize_parallel(mats: Floats, method: int, ok: Flags) -> None:
+    # Blocks of CHUNK matrices (a multiple of LANES) on numba's threads: each matrix is
+    # done alone, so the result is the serial one whatever the split.
+    n = mats.shape[0]
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        _orthonormalize_range(mats, c * CHUNK, min(n, (c + 1) * CHUNK), method, ok)
+
+
+def orthonormalize_many(mats: Floats, method: int, ok: Flags) -> None:
+    """In place over (K, 3, 3); ``ok[i]`` False where the paper's iteration did not converge.
+
+    In parallel from ``PARALLEL_FROM`` × ``CHUNK`` matrices (a take's worth, e.g. every
+    frame of a take made exact for display or export); a single pose's joints stay on
+    the calling thread.
+    """
+    if mats.shape[0] < PARALLEL_FROM * CHUNK:
+        _orthonormalize_serial(mats, method, ok)
+    else:
+        _orthonormalize_parallel(mats, method, ok)
 
 
 @_jit
