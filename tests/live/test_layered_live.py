@@ -84,6 +84,30 @@ def test_a_lost_device_holds_its_layer_while_the_other_goes_on(sims):
     assert any("device lost" in m and "layer arm hold" in m for m in session.messages)
 
 
+def test_a_layer_moved_under_a_running_session_holds_the_pose_until_it_is_bound_again(sims):
+    sim = sims(stations=(1, 2), limit=100000)
+    lr = layered_wave()
+    session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], lr, TRACKER_CONFIG)
+    frames = []
+    session.add_listener(frames.append)
+    try:
+        run_until(session, lambda: session.samples > 20)
+        held = session.pose
+        lr.move_layer("arm", 0)  # what the viewer does on its own thread
+        n, seen = session.samples, len(frames)
+        run_until(session, lambda: session.samples > n + 20)
+        # The handles are still in the old order: no pose is composed from them (nor sent) until rebind.
+        assert session.pose is held and len(frames) == seen
+        session.rebind()
+        assert [b.layer for b in session.bindings] == ["arm", "body"]
+        n = session.samples
+        run_until(session, lambda: session.samples > n + 20)
+        assert len(frames) > seen
+        assert session.pose.allclose(lr.pose_at(session.handles), atol=0)
+    finally:
+        session.close()
+
+
 def test_a_station_the_device_lacks_names_the_layer(sims):
     sim = sims(stations=(1, 2), limit=10)
     device = devices.open(f"tracker:fastrak:{sim.path}")

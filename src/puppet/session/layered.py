@@ -168,6 +168,8 @@ class LayeredSession:
         for i, b in enumerate(self.bindings):
             if b.layer in self.playback:
                 self.handles[i] = self.playback[b.layer].sample_at([0.0])[0]
+        #: The layer names in the order :attr:`handles` has them (the rig's order when last bound).
+        self._bound_names = [b.layer for b in self.bindings]
         #: binding index → the WalkingDriver of the walking layer (its handle steers the body)
         self.walkers: dict[int, WalkingDriver] = {}
         self._walking: dict[str, WalkingDriver] = {}  # layer name → its driver (kept across rebinds)
@@ -273,6 +275,7 @@ class LayeredSession:
             elif b.layer in old:
                 handles[i] = old[b.layer][1]
         self.bindings, self.handles = bindings, handles
+        self._bound_names = [b.layer for b in bindings]
         # The walking body keeps walking whatever its layer's place in the list (a layer moved up or down);
         # played back in a pass, its track walks instead.
         self.walkers = {}
@@ -324,7 +327,7 @@ class LayeredSession:
 
     def set_handle(self, layer: str, handle) -> None:
         """Move a ``mouse`` layer's handle (3,) metres (the viewer's mouse)."""
-        i = self.rig.names.index(layer)
+        i = self._bound_names.index(layer)
         self.handles[i] = np.asarray(handle, dtype=np.float64).reshape(3)
         self._record(i, time.monotonic())
         self._evaluate(time.monotonic(), layer, "mouse")
@@ -644,6 +647,10 @@ class LayeredSession:
         return 1
 
     def _evaluate(self, t: float, layer: str, kind: str) -> None:
+        if self.rig.names != self._bound_names:
+            # The layer list changed under the session (the viewer moved, added or renamed a layer on its
+            # thread): the handles are still in the old order, so hold the pose until rebind() puts them right.
+            return
         self.pose = self.rig.pose_at(self.handles, given=self._given or None)
         frame = LayeredFrame(t, layer, self.handles.copy(), self.pose, kind)
         for listener in self.listeners:
