@@ -137,3 +137,24 @@ def test_take_info_lists_the_tracks(take):
     lines = [x for x in res.stdout.splitlines() if x.startswith("track")]
     assert len(lines) == 2 and "body" in lines[0] and "181 samples" in lines[0]
     assert "arm" in lines[1] and f"{len(take.tracks[1].times)} samples" in lines[1] and "gap" in lines[1]
+
+
+def test_a_rig_without_a_layer_for_a_track_is_one_line_exit_2_and_muting_it_leaves_its_motion_out(take, tmp_path):
+    # A track no layer follows would silently drop its motion from the export.
+    lr = take.rig.copy()
+    lr.remove_layer("arm")
+    edited = tmp_path / "no-arm.json"
+    lr.save(edited)
+    out = tmp_path / "out.csv"
+    res = subprocess.run([sys.executable, "-m", "puppet", "export", str(take.path), "--out", str(out),
+                          "--rig", str(edited)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1 and "'arm'" in res.stderr and "mute" in res.stderr
+    assert "Traceback" not in res.stderr and not out.exists()
+    # what the message says to do works: the layer kept and muted, its joints fall to the rest pose
+    muted = take.rig.copy()
+    muted.layer("arm").muted = True
+    got = take.poses(rig=muted, fps=FPS)
+    j = muted.skeleton.index("r_elbow")
+    rest = np.broadcast_to(muted.skeleton.rest_rotations[j], got.rotations[:, j].shape)
+    np.testing.assert_allclose(got.rotations[:, j], rest, atol=1e-9)

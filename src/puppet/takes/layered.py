@@ -459,6 +459,12 @@ def evaluate(rig: Any, tracks: list[Track], times: ArrayLike) -> Pose:
     if missing:
         raise PuppetError(f"layer {missing[0]!r} has no track in this take; give a rig with the take's layers "
                           f"({', '.join(by_name)})")
+    # A track no layer follows would drop its motion from every export without a word.
+    unused = [name for name in by_name if name not in rig.names]
+    if unused:
+        raise PuppetError(f"the take's track {unused[0]!r} has no layer in this rig (its layers: "
+                          f"{', '.join(rig.names)}); add a layer named {unused[0]!r}, or keep the layer and mute "
+                          "it to leave its motion out")
     at = np.asarray(times, dtype=np.float64).reshape(-1)
     hs = np.stack([by_name[name].sample_at(at) for name in rig.names])
     given = {}
