@@ -15,6 +15,7 @@ import pytest
 from live.helpers_live import TRACKER_CONFIG, layered_wave
 from puppet import devices
 from puppet.cli.live import main
+from puppet.devices.devlog import LogReader
 from puppet.engine.rotation import to_quaternion
 from puppet.session.layered import LayeredSession
 from puppet.takes import Take, repair
@@ -136,6 +137,19 @@ def test_cli_first_pass_killed_with_sigkill_keeps_every_track(sims, tmp_path, no
                          capture_output=True, text=True, timeout=120, env=env)
     assert res.returncode == 0, res.stderr
     assert out.stat().st_size > 0
+    # The raw device log was kept too, up to the kill (each chunk handed to the system as it came), and
+    # replayed into the rig it makes the take again: every sample the take kept, the same.
+    log = tmp_path / "killed.devlog.jsonl"
+    assert back.devlogs == [log] and LogReader(log).chunks()
+    again = tmp_path / "again.take.jsonl"
+    res = subprocess.run([sys.executable, "-m", "puppet", "replay", str(log), "--rig", str(rig), "--headless",
+                          "--speed", "0", "--record", str(again)], capture_output=True, text=True, timeout=120, env=env)
+    assert res.returncode == 0, res.stderr
+    for kept, made in zip(back.tracks, Take.load(again).tracks):
+        n = len(kept.times)
+        assert len(made.times) >= n
+        np.testing.assert_allclose(made.times[:n], kept.times, atol=2.5e-6)
+        np.testing.assert_allclose(made.handles[:n], kept.handles, atol=1e-9)
 
 
 def _osc_local(messages, sk):
@@ -177,30 +191,32 @@ def test_cli_first_pass_sends_the_composited_pose(sims, tmp_path, no_user_config
     events = [p.params for p in packets if type(p).__name__ == "OscMessage"]
     assert events == [["record_start", str(take)], ["record_stop", str(take)], ["end"]]
     assert len(frames) == n and len(vframes) == n
-    # Replay the recording sample by sample: each frame is the composition at every layer's latest handle.
-    rows = sorted((t, i, h) for i, tr in enumerate(back.tracks) for t, h in zip(tr.times, tr.handles))
-    handles = np.zeros((2, 3))
-    seen = [False, False]
+    # Every frame carries every layer's handle (/puppet/layer/handle, in layer order) beside /puppet/handle,
+    # the moving layer's: the pose is their composition, and each is a sample its layer's track recorded
+    # (or, before its first, where the layer started). Samples that came in one chunk share a time, so frames
+    # are checked by what they carry rather than matched to the take's lines in order.
     sk = lr.skeleton
     checked = 0
     arm_from_arm = 0
-    for (t, i, h), frame in zip(rows, frames):
-        handles[i] = h
-        seen[i] = True
+    for frame in frames:
         msgs = bundle_messages(frame)
-        np.testing.assert_allclose(msgs[0].params, h, atol=1e-6)  # /puppet/handle: the layer that moved
-        if not all(seen):
-            continue
+        per_layer = [m for m in msgs if m.address == "/puppet/layer/handle"]
+        assert [m.params[0] for m in per_layer] == ["body", "arm"]
+        handles = np.array([m.params[1:] for m in per_layer])
+        assert min(np.abs(msgs[0].params - h).max() for h in handles) < 1e-6  # /puppet/handle: the one that moved
+        if not all(_near_sent(h[None], tr.handles) < 1e-5 for h, tr in zip(handles, back.tracks)):
+            continue  # a layer not yet heard from
         want = lr.pose_at(handles).exact_rotations()
         local = _osc_local(msgs, sk)
         for name in ("spine", "r_elbow", "l_shoulder"):
             q = to_quaternion(want.rotations[sk.index(name)])
-            assert _same_rotation(local[name][1], q) < 1e-5, (t, name)
+            assert _same_rotation(local[name][1], q) < 1e-5, name
         body_only = lr.layers[0].rig.pose_at(handles[1]).exact_rotations()
         if _same_rotation(to_quaternion(body_only.rotations[sk.index("r_elbow")]),
                           to_quaternion(want.rotations[sk.index("r_elbow")])) > 1e-4:
             arm_from_arm += 1
         checked += 1
+    assert checked >= 0.9 * len(frames)
     assert checked >= 10 and arm_from_arm > 0.5 * checked  # (how many depends on the machine's speed)
     # VMC gets the same composited frames (its bones in Unity's frame).
     bones = {m.params[0] for m in bundle_messages(vframes[-1]) if m.address == "/VMC/Ext/Bone/Pos"}
@@ -230,6 +246,10 @@ def test_replaying_a_layered_take_sends_its_composited_poses(tmp_path, no_user_c
     sk = lr.skeleton
     assert len(frames) == len(take.times)
     for k, frame in enumerate(frames):
+        per_layer = {m.params[0]: m.params[1:] for m in bundle_messages(frame) if m.address == "/puppet/layer/handle"}
+        assert list(per_layer) == ["body", "arm"]
+        for tr in take.tracks:  # every layer's handle at the frame, its track's
+            np.testing.assert_allclose(per_layer[tr.layer], tr.sample_at([take.times[k]])[0], atol=1e-6)
         local = _osc_local(bundle_messages(frame), sk)
         for name in ("spine", "r_elbow"):
             q = to_quaternion(poses.rotations[k, sk.index(name)])

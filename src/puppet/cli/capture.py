@@ -15,6 +15,8 @@ import argparse
 import json
 import sys
 
+from .tracks import devlog_lines, devlogs_summary, track_summary, track_text
+
 
 def register(sub) -> None:
     add_export(sub)
@@ -163,6 +165,7 @@ def take_summary(take) -> dict:
     if isinstance(character, dict):
         character = character.get("name") or "embedded"
     devlog = take.devlog
+    logs = devlogs_summary(take)
     out = {
         "path": str(take.path) if take.path else None,
         "started": take.started,
@@ -173,6 +176,7 @@ def take_summary(take) -> dict:
         "device": take.device,
         "devlog": str(devlog) if devlog else None,
         "devlog_exists": bool(devlog and devlog.exists()),
+        "devlogs": logs,
         "rig": {"name": rig.get("name"), "character": character, "keys": len(rig.get("keys", [])),
                 "settings": rig.get("settings")},
         "root_motion": _placements(take) is not None,
@@ -184,11 +188,7 @@ def take_summary(take) -> dict:
     if take.tracks is not None:
         out["rig"]["keys"] = sum(len(x.get("keys", [])) for x in rig.get("layers", []))
         out["rig"]["layers"] = [x.get("name") for x in rig.get("layers", [])]
-        out["tracks"] = [{"layer": tr.layer, "source": tr.source, "samples": int(len(tr.times)),
-                          "device": (tr.device or {}).get("spec"),
-                          "gaps": [[round(a, 6), round(b, 6)] for a, b in tr.gaps],
-                          **({"walk": True, "footfalls": len(tr.stances)} if tr.walk is not None else {})}
-                         for tr in take.tracks]
+        out["tracks"] = [track_summary(tr) for tr in take.tracks]
     if len(take):
         h = take.handles
         out["handle_min"] = [round(float(v), 6) for v in h.min(axis=0)]
@@ -245,18 +245,14 @@ def cmd_take_info(args) -> int:
         f"samples    {s['samples']} over {s['duration_s']:.3f} s ({s['rate_hz']:.1f} Hz)",
         f"device     {dev.get('spec') or dev.get('kind') or 'none recorded'}"
         + (f" ({dev['model']})" if dev.get("model") else ""),
-        f"device log {s['devlog'] or 'none'}" + ("" if not s["devlog"] or s["devlog_exists"] else " (missing)"),
+        *devlog_lines(s["devlogs"]),
         f"rig        {rig['name'] or 'unnamed'}: character {rig['character']}, {rig['keys']} keys"
         + (f", {', '.join(f'{k}={v}' for k, v in rig['settings'].items())}" if rig.get("settings") else ""),
         f"root       {root_text(s)}",
         "events     " + (", ".join(f"{k} {v}" for k, v in sorted(s["events"].items())) or "none"),
     ]
     for tr in s.get("tracks", []):
-        gaps = ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in tr["gaps"])
-        origin = tr["device"] or tr["source"] or "device 1"
-        lines.append(f"track      {tr['layer']}: {tr['samples']} samples from {origin}"
-                     + (f", walking, {tr['footfalls']} footfalls" if tr.get("walk") else "")
-                     + (f", gaps {gaps}" if gaps else ""))
+        lines.append(f"track      {tr['layer']}: " + track_text(tr, tr["device"] or tr["source"] or "device 1"))
     if s["gaps"]:
         lines.append("gaps       " + ", ".join(f"{a:.3f}–{b:.3f} s" for a, b in s["gaps"]))
     if s["markers"]:

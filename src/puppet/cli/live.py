@@ -90,7 +90,10 @@ def add_replay(sub) -> None:
         description="Replay a device log (puppet-devlog) through the same mapping and rig as live input, or "
                     "play a take (puppet-take) back.",
     )
-    p.add_argument("file", metavar="LOG|TAKE", help="a device log (.jsonl / .jsonl.gz) or a take (.take.jsonl)")
+    p.add_argument("file", metavar="LOG|TAKE", nargs="+",
+                   help="a device log (.jsonl / .jsonl.gz) or a take (.take.jsonl); several device logs (one per "
+                        "device of a layered or scene take) replay together, each as a device, into a layered "
+                        "--rig (in the order given: device=1, device=2…) or a --scene")
     _common(p)
     p.add_argument("--speed", type=float, default=1.0, metavar="S",
                    help="playback speed (1 = as recorded, 2 = twice as fast, 0 = as fast as possible)")
@@ -552,6 +555,8 @@ def _run_layered_session(args, rig, printer, over=None, playback=None) -> int:
                 break
             if end is not None and time.monotonic() >= end:
                 break
+            if opened and all(session.ended) and all(d.transport.finite for d in opened):
+                break  # every device is a replayed log that has run out
             session.step()
             now = time.monotonic()
             if now >= next_status:
@@ -799,8 +804,16 @@ def cmd_replay(args) -> int:
 
     if not (args.speed >= 0 and args.speed != float("inf")):
         raise PuppetError(f"--speed must be a number ≥ 0 (1 = as recorded, 0 = as fast as possible), got {args.speed}")
-    kind = sniff(args.file)
+    files = list(args.file)
+    kinds = [sniff(f) for f in files]
+    if len(files) > 1 and "take" in kinds:
+        raise PuppetError(f"{files[kinds.index('take')]}: a take plays back alone; several files are device logs "
+                          "replayed together")
+    args.file = files[0]
     printer = StatusPrinter()
+    if len(files) > 1 or (kinds[0] == "devlog" and not (args.scene or args.drive) and _layered_rig(args)):
+        return _replay_layered(args, files, printer)
+    kind = kinds[0]
     if kind == "take":
         if args.record:
             raise PuppetError(f"{args.file}: --record turns a device log into a take; this is already a take")
@@ -813,8 +826,7 @@ def cmd_replay(args) -> int:
             return _replay_scene_take(args, printer)
         return _replay_take(args, printer)
     if args.scene or args.drive:
-        spec = f"replay:{args.file}?speed={args.speed:g}"
-        return _run_scene(args, [spec], printer)
+        return _run_scene(args, [_replay_spec(args.file, args.speed)], printer)
     rig = load_rig(args.rig or ("walk" if args.walk else None))
     spec = f"replay:{args.file}?speed={args.speed:g}" + ("&loop=1" if args.loop and not args.headless else "")
     progress = None
@@ -826,6 +838,56 @@ def cmd_replay(args) -> int:
         if not progress.enabled:
             progress = None
     return _run_session(args, spec, rig, printer, progress=progress)
+
+
+def _replay_spec(path, speed: float, character: str | None = None) -> str:
+    """The device spec replaying the log at ``path`` (``NAME=`` first: the scene character it drives)."""
+    return (f"{character}=" if character else "") + f"replay:{path}?speed={speed:g}"
+
+
+def _layered_rig(args):
+    """The ``--rig`` of a replay as a layered rig, when it has layers (None for a plain rig or none given)."""
+    from ..layers import open_layered
+
+    if not args.rig:
+        return None
+    rig = open_layered(args.rig)
+    return None if rig.plain else rig
+
+
+def _replay_layered(args, files: list[str], printer) -> int:
+    """``puppet replay LOG [LOG…]`` into a layered ``--rig`` or a ``--scene``: each log replayed as a device.
+
+    With ``--record NEW`` it is a first pass (every layer recorded) or a scene take;
+    the logs recorded beside a layered or scene take say where that take started on
+    their clocks (``take_start``), so the new take's tracks are the old one's.
+    """
+    from ..devices.devlog import LogReader
+    from ..errors import PuppetError
+
+    if args.scene:
+        headers = [LogReader(f).header for f in files]
+        named = [h.get("character") for h in headers]
+        if len(files) > 1 and not all(isinstance(n, str) and n for n in named):
+            missing = files[[isinstance(n, str) and bool(n) for n in named].index(False)]
+            raise PuppetError(f"{missing}: this log does not say which character it drove (only logs recorded "
+                              "beside a scene take do); replay it alone with --drive NAME, or run puppet live "
+                              "--scene SCENE --device NAME=replay:LOG… ")
+        specs = [_replay_spec(f, args.speed, n if len(files) > 1 else None) for f, n in zip(files, named)]
+        return _run_scene(args, specs, printer)
+    if args.drive:
+        raise PuppetError("--drive NAME picks a character of a scene: give --scene SCENE too")
+    rig = _layered_rig(args)
+    if rig is None:
+        from ..layers import open_layered
+
+        rig = open_layered(args.rig or ("walk" if args.walk else DEFAULT_RIG))
+    unsupported = [name for name, on in (("--actions", args.actions), ("--loop", args.loop)) if on]
+    if unsupported:
+        raise PuppetError(f"{', '.join(unsupported)}: not available when replaying into a layered rig")
+    args.device = [_replay_spec(f, args.speed) for f in files]
+    args.over, args.layer, args.preroll, args.duration = None, None, 0.0, None
+    return _run_layered(args, rig, printer)
 
 
 def _replay_take(args, printer) -> int:
@@ -898,8 +960,15 @@ def _replay_take(args, printer) -> int:
 
 def _stream_take(take, poses, output, speed: float, printer, status_interval: float) -> None:
     """Send a take's frames at its own timing (``speed`` times faster; 0: at once), markers as events."""
+    import numpy as np
+
     times = take.times - take.times[0]
     markers = sorted((e.t, str(e.data.get("label", ""))) for e in take.markers())
+    # A layered take: every layer's handle too (/puppet/layer/handle), each its track's at the sample times.
+    layers = None
+    if take.tracks is not None:
+        layers = ([tr.layer for tr in take.tracks],
+                  np.stack([tr.sample_at(take.times) for tr in take.tracks], axis=1))
     stop = _Stop()
     start = time.monotonic()
     next_status = start
@@ -914,7 +983,7 @@ def _stream_take(take, poses, output, speed: float, printer, status_interval: fl
             while markers and markers[0][0] <= t:
                 mt, label = markers.pop(0)
                 output.event("marker", float(mt), label)
-            output.frame(float(t), take.handles[i], poses[i])
+            output.frame(float(t), take.handles[i], poses[i], None if layers is None else (layers[0], layers[1][i]))
             now = time.monotonic()
             if now >= next_status:
                 printer.status(_TakeStatus(float(t), float(times[-1]), take.handles[i], take.rate, speed,

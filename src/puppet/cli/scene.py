@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 from ..errors import PuppetError
+from .tracks import devlog_lines, devlogs_summary, track_summary, track_text
 
 
 def register(sub) -> None:
@@ -202,31 +203,27 @@ def scene_take_info(args) -> int:
     for a in take.scene.actors:
         tracks = []
         for tr in take.tracks_of(a.name):
-            tracks.append({"layer": tr.layer, "source": tr.source, "samples": int(len(tr.times)),
-                           "device": (tr.device or {}).get("spec"),
-                           "gaps": [[round(x, 6), round(y, 6)] for x, y in tr.gaps]})
+            tracks.append(track_summary(tr))
         chars.append({"name": a.name, "placement": [round(float(v), 6) for v in a.placement],
                       "rig": a.rig.name or None, "character": a.rig.skeleton.name,
                       "keys": sum(len(x.rig) for x in a.rig.layers), "tracks": tracks})
     s = {"path": str(take.path), "started": take.started, "samples": len(take),
          "duration_s": round(take.duration, 6), "truncated": take.truncated,
-         "characters": chars, "driven": take.driven(),
+         "characters": chars, "driven": take.driven(), "devlogs": devlogs_summary(take),
          "markers": [{"t": e.t, "label": e.data.get("label")} for e in take.markers()]}
     if args.json:
         print(json.dumps(s, indent=1))
         return 0
     lines = [f"take       {s['path']} (scene: {len(chars)} characters)",
              f"started    {s['started'] or '?'}",
-             f"samples    {s['samples']} sample times over {s['duration_s']:.3f} s"]
+             f"samples    {s['samples']} sample times over {s['duration_s']:.3f} s", *devlog_lines(s["devlogs"])]
     for c in chars:
         x, z, heading = c["placement"]
         lines.append(f"character  {c['name']}: {c['character']}, {c['keys']} keys, at x {x:+.3f} z {z:+.3f} "
                      f"heading {np.degrees(heading):+.1f}°")
         for tr in c["tracks"]:
             origin = tr["device"] or ("held (not driven)" if tr["samples"] <= 1 else tr["source"] or "device")
-            gaps = ", ".join(f"{a_:.3f}–{b_:.3f} s" for a_, b_ in tr["gaps"])
-            lines.append(f"  track    {c['name']}/{tr['layer']}: {tr['samples']} samples from {origin}"
-                         + (f", gaps {gaps}" if gaps else ""))
+            lines.append(f"  track    {c['name']}/{tr['layer']}: " + track_text(tr, origin))
     if s["markers"]:
         lines.append("markers    " + ", ".join(f"{m['label'] or '?'} @ {m['t']:.3f} s" for m in s["markers"]))
     print("\n".join(lines))

@@ -30,6 +30,7 @@ the earlier ones copied — and the earlier take's markers, so passes line up.
 from __future__ import annotations
 
 import functools
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,6 +42,8 @@ import numpy as np
 from ..devices.mapping import Mapping
 from ..engine.skeleton import Pose
 from ..layers import SOURCE_HELP, LayeredRig, LayerError
+from ..takes.format import started_now
+from .devlogs import DeviceLogs, take_origin
 from .drivers import WalkingDriver
 from .status import LatencyLog
 
@@ -163,6 +166,13 @@ class LayeredSession:
         self.lost = [False] * len(self.devices)
         #: per device: a replayed log has run out
         self.ended = [False] * len(self.devices)
+        #: per device: the time of its last sample (its own clock: the host's, or a replayed log's)
+        self.last_t: list[float | None] = [None] * len(self.devices)
+        #: per device: its time of take time 0 while a pass is recorded (:func:`~.devlogs.take_origin`)
+        self._origin = [0.0] * len(self.devices)
+        #: per device: no sample is earlier than this on its clock (where its raw log starts, t = 0 of the log)
+        self._floor = [-np.inf] * len(self.devices)
+        self._devlogs: DeviceLogs | None = None
         self.samples = 0
         self.handles = np.array([b.handle for b in self.bindings]).reshape(len(self.bindings), 3)
         for i, b in enumerate(self.bindings):
@@ -197,6 +207,7 @@ class LayeredSession:
         self._writer_tracks: list = []
         self._over = None
         self._meta: dict | None = None
+        self._started: str | None = None  # when the pass started (the take header's "started")
         self.markers: list = []
 
     def _binding(self, layer, old: Binding | None = None) -> Binding:
@@ -285,7 +296,7 @@ class LayeredSession:
         """Move a ``mouse`` layer's handle (3,) metres (the viewer's mouse)."""
         i = self.rig.names.index(layer)
         self.handles[i] = np.asarray(handle, dtype=np.float64).reshape(3)
-        self._record(i, time.monotonic())
+        self._record(i, self.take_time())
         self._evaluate(time.monotonic(), layer, "mouse")
 
     # -- the loop -------------------------------------------------------------------
@@ -293,6 +304,8 @@ class LayeredSession:
         """Read what every device has now (waiting up to ``timeout`` s in all); returns samples processed."""
         n = 0
         self._tick()
+        if self._devlogs is not None:
+            self._devlogs.check()
         wait = timeout / max(len(self.devices), 1)
         for d, device in enumerate(self.devices):
             if self.ended[d]:
@@ -323,6 +336,44 @@ class LayeredSession:
 
     def _on_chunk(self, d: int, chunk) -> None:
         self._arrival[d] = time.perf_counter()
+        if self._devlogs is not None:
+            self._devlogs.write(d, chunk)
+
+    def plan_device_logs(self, take_path, preroll: float = 0.0, extra=None) -> DeviceLogs:
+        """The raw device logs of a take at ``take_path`` starting ``preroll`` s from now: named, not yet open.
+
+        One log per device (:func:`puppet.takes.format.devlog_paths_for`; the take's
+        header lists them, :meth:`~.devlogs.DeviceLogs.header`). Sets each device's take
+        clock origin (:func:`~.devlogs.take_origin`, :meth:`take_time_of`). A log that
+        already exists is never replaced: a :class:`~puppet.errors.PuppetError` names it.
+        ``extra``: per device, more fields for its log's header.
+        """
+        self._set_clock(preroll)
+        return DeviceLogs(Path(take_path), self.devices, self._origin, preroll, self.notify, extra)
+
+    def _set_clock(self, preroll: float) -> None:
+        """Each device's take clock for a recording starting ``preroll`` s from now (:meth:`take_time_of`)."""
+        now = time.monotonic()
+        self._origin = [take_origin(device, preroll, now, self.last_t[d]) for d, device in enumerate(self.devices)]
+        # A chunk a live transport stamped before its log opened is logged at the log's t = 0: so it is here.
+        self._floor = [o - preroll if not device.transport.finite else -np.inf
+                       for o, device in zip(self._origin, self.devices)]
+
+    def start_device_logs(self, logs: DeviceLogs) -> None:
+        """Record every device's raw chunks from now into ``logs`` (:meth:`plan_device_logs`), each on its own
+        thread; :meth:`stop_device_logs` closes them."""
+        self._devlogs = logs.open()
+
+    def stop_device_logs(self) -> DeviceLogs | None:
+        """Close the raw device logs (everything queued written); returns them (None if none were recorded)."""
+        logs, self._devlogs = self._devlogs, None
+        if logs is not None:
+            logs.close()
+        return logs
+
+    def take_time_of(self, d: int, t: float) -> float:
+        """Device ``d``'s time ``t`` (its sample's) on the take clock (seconds; negative before the take starts)."""
+        return max(t, self._floor[d]) - self._origin[d]
 
     def _check_lost(self, d: int, device) -> None:
         errors = device.stats.errors
@@ -373,13 +424,21 @@ class LayeredSession:
         self._writer = None
         self._over = over
         self._meta = meta
+        self._set_clock(preroll)
+        self._started = started_now()
         if path is not None:
             from ..takes.layered import LayeredTakeWriter
 
             if not isinstance(self.rig, LayeredRig):
                 raise LayerError("a scene's take is written by SceneSession.start_recording")
-            self._writer_tracks = self._track_specs()
-            writer = LayeredTakeWriter(path, self.rig, self._writer_tracks, meta=meta)
+            try:
+                logs = self.plan_device_logs(path, preroll)
+                self._writer_tracks = self._track_specs(logs)
+                writer = LayeredTakeWriter(path, self.rig, self._writer_tracks, meta=meta, devlogs=logs.header())
+            except BaseException:
+                self._rec = None
+                raise
+            self.start_device_logs(logs)  # the take's name is ours (never overwritten): its logs beside it
             self._writer = writer
             for i, b in enumerate(self.bindings):
                 if b.layer not in layers:
@@ -408,20 +467,50 @@ class LayeredSession:
         batch = walking_poses(rig, track, [t], rigs=self._walk_rigs[1])
         return Pose(batch.root[0], batch.rotations[0])
 
-    def _track_specs(self) -> list:
-        """Every layer's track, empty, with its source and device (a take's header lists them)."""
+    def _track_specs(self, logs: DeviceLogs | None = None) -> list:
+        """Every layer's track, empty, with its source, device and raw log (a take's header lists them)."""
         from ..takes.layered import Track
 
         out = []
         for b in self.bindings:
             old = self.playback.get(b.layer)
+            devlog, copied = self._provenance(b, logs)
             if old is not None:
-                out.append(Track(old.layer, old.times[:0], old.handles[:0], old.source, old.device, walk=old.walk))
+                out.append(Track(old.layer, old.times[:0], old.handles[:0], old.source, old.device, walk=old.walk,
+                                 copied_from=copied))
                 continue
             spec = self.devices[b.source.device].info.spec if b.source.device is not None else None
             out.append(Track(b.layer, np.zeros(0), np.zeros((0, 3)), self.rig.layer(b.layer).source,
-                             {"spec": spec} if spec else None, walk=self._walk_header(b.layer)))
+                             {"spec": spec} if spec else None, walk=self._walk_header(b.layer), devlog=devlog))
         return out
+
+    def _provenance(self, b: Binding, logs: DeviceLogs | None) -> tuple[str | None, dict | None]:
+        """(raw log, copied from) of ``b``'s track: its device's log, or where a played-back track came from.
+
+        A copied track has no raw data of this take; it names the earlier take and that
+        track's own raw log (or, if it was copied there too, where it came from first),
+        relative to the new take's folder.
+        """
+        old = self.playback.get(b.layer)
+        if old is None:
+            if logs is None or b.source.device is None:
+                return None, None  # the mouse, or no logs kept
+            return logs.file_of(b.source.device), None
+        over = self._over
+        here = logs.take_path.absolute().parent if logs is not None else Path.cwd()
+        earlier = over.path.absolute() if over is not None and over.path is not None else None
+        if old.copied_from is not None and earlier is not None:
+            first = old.copied_from  # copied in the earlier take too: where it came from first
+            take, devlog = first.get("take"), first.get("devlog")
+        else:
+            take, devlog = (earlier.name if earlier is not None else None), old.devlog
+        if earlier is None:
+            return None, {"take": None, "devlog": None}
+
+        def rebase(name):
+            return None if not name else Path(os.path.relpath(earlier.parent / name, here)).as_posix()
+
+        return None, {"take": rebase(take), "devlog": rebase(devlog)}
 
     def take_time(self) -> float:
         """Seconds on the take clock (negative during the pre-roll)."""
@@ -451,7 +540,7 @@ class LayeredSession:
             self.notify(str(left) if left else "go")
         if self._mouse_pending and now >= self._rec_start:
             for i in self._mouse_pending:  # a mouse layer's track starts where its handle is
-                self._record(i, now)
+                self._record(i, now - self._rec_start)
             self._mouse_pending = []
         if self.playback:
             t = max(now - self._rec_start, 0.0)
@@ -492,8 +581,10 @@ class LayeredSession:
             raise LayerError("finish_pass: give the take's path")
         rec, self._rec = self._rec, None
         end = time.monotonic() - self._rec_start
+        logs = self.stop_device_logs()
         tracks = []
         for b in self.bindings:
+            devlog, copied = self._provenance(b, logs)
             if b.layer in rec:
                 ts, hs, gaps, open_gap = rec[b.layer]
                 if open_gap is not None:
@@ -504,19 +595,20 @@ class LayeredSession:
                                     np.asarray(hs, dtype=np.float64).reshape(-1, 3),
                                     self.rig.layer(b.layer).source, {"spec": spec} if spec else None, gaps,
                                     None if places is None else np.asarray(places, dtype=np.float64).reshape(-1, 3),
-                                    list(stances), self._walk_header(b.layer)))
+                                    list(stances), self._walk_header(b.layer), devlog=devlog))
             else:
                 old = self.playback[b.layer]
                 tracks.append(Track(old.layer, old.times.copy(), old.handles.copy(), old.source,
                                     old.device, list(old.gaps),
                                     None if old.placements is None else old.placements.copy(), list(old.stances),
-                                    old.walk))
+                                    old.walk, copied_from=copied))
         events = list(over.markers()) if over is not None else []
         events += self.markers
         events.sort(key=lambda e: e.t)
         if not isinstance(self.rig, LayeredRig):
             raise LayerError("a scene's take is written by SceneSession.finish_recording")
-        take = Take.from_tracks(self.rig, tracks, events, meta=meta)
+        take = Take.from_tracks(self.rig, tracks, events, meta=meta,
+                                devlogs=logs.header() if logs is not None else None, started=self._started)
         if writer is not None:
             try:
                 writer.close()  # everything on disk, then rewritten in time order
@@ -525,13 +617,13 @@ class LayeredSession:
         take.save(path)
         return take
 
-    def _record(self, i: int, t_host: float) -> None:
+    def _record(self, i: int, t: float) -> None:
+        """Record binding ``i``'s handle at ``t`` s on the take clock (nothing before the take starts)."""
         b = self.bindings[i]
         rec = self._rec
         entry = rec.get(b.layer) if rec is not None else None
         if rec is None or entry is None:
             return
-        t = t_host - self._rec_start
         if t < 0:
             return
         ts, hs, gaps, open_gap = entry
@@ -593,8 +685,9 @@ class LayeredSession:
                 self._given[b.layer] = driver.pose
                 handle = driver.walker.local_handle
             self.handles[i] = handle
-            self._record(i, time.monotonic())
+            self._record(i, self.take_time_of(d, float(sample.t)))
             moved = b.layer
+        self.last_t[d] = float(sample.t)
         if moved is None:
             return 0
         self._evaluate(float(sample.t), moved, "sample")
@@ -614,7 +707,8 @@ class LayeredSession:
             self.step()
 
     def close(self) -> None:
-        """Close the devices (a pass still recording is left on disk as written: repair it)."""
+        """Close the devices (a pass still recording is left on disk as written, its raw logs too: repair it)."""
+        self.stop_device_logs()
         if self._writer is not None:
             writer, self._writer = self._writer, None
             try:
@@ -634,15 +728,17 @@ def _with_position(sample, position):
 def layered_output(output, rig: LayeredRig) -> Callable[[LayeredFrame], None]:
     """A :class:`LayeredSession` listener handing every composed frame to a live output.
 
-    ``output`` has :class:`puppet.stream.StreamOutput`'s ``frame(t, handle, pose)``:
+    ``output`` has :class:`puppet.stream.StreamOutput`'s ``frame(t, handle, pose, layers)``:
     the pose sent is the composed one (every layer), the handle the one of the layer
-    that moved (the lowest layer's for playback frames), and the time the host's
+    that moved (the lowest layer's for playback frames), every layer's handle beside it
+    (``/puppet/layer/handle`` in puppet's OSC namespace), and the time the host's
     monotonic clock (the devices' clocks differ), so rate caps and VMC's time run on one
     clock whichever device spoke.
     """
-    index = {name: i for i, name in enumerate(rig.names)}
+    names = list(rig.names)
+    index = {name: i for i, name in enumerate(names)}
 
     def listener(frame: LayeredFrame) -> None:
-        output.frame(time.monotonic(), frame.handles[index.get(frame.layer, 0)], frame.pose)
+        output.frame(time.monotonic(), frame.handles[index.get(frame.layer, 0)], frame.pose, (names, frame.handles))
 
     return listener

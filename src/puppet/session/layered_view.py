@@ -36,7 +36,7 @@ import numpy as np
 from ..errors import PuppetError
 from ..layers import LayeredRig
 from ..takes import Take
-from ..takes.format import next_free_path
+from ..takes.format import free_take_path
 from ..takes.layered import Track
 from ..viewer.handle_source import HandleSource
 from ..viewer.passes import Passes
@@ -273,17 +273,19 @@ class LayeredPlayback(Playback, Passes):
                                          x.source)
         with self.lock:
             s.rebind(playback)
-            s.start_pass(layers, preroll=self.preroll, count_in=COUNT_IN)
+            # Written as it is recorded, with every device's raw log beside it (names never reused).
+            s.start_pass(layers, preroll=self.preroll, count_in=COUNT_IN, path=free_take_path(self.take_path),
+                         over=self.over_take)
         self.state = "recording"
 
     def stop(self) -> None:
         s = self.session
         if self.state == "recording" and s.recording:
-            path = next_free_path(self.take_path)
             meta = {"over": self._over_name, "layers": sorted(self.record_layers)}
             with self.lock:
-                take = s.finish_pass(path, over=self.over_take, meta=meta)
+                take = s.finish_pass(over=self.over_take, meta=meta)
                 s.rebind({})  # every layer from its device again
+            path = take.path
             self.takes.append(path)
             self.take = self.over_take = take
             self._over_name = path.name

@@ -20,11 +20,8 @@ writer, and reported once through the session's notices.
 
 from __future__ import annotations
 
-import errno
 import os
-import queue
 import shutil
-import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -34,6 +31,7 @@ import numpy as np
 from ..engine.rig import KeyMoved, KeyRemoved, KeySet, SettingsChanged
 from ..errors import PuppetError
 from ..takes import TakeWriter, devlog_path_for, free_take_path
+from .devlogs import BackgroundLog, reason
 from .listener import Frame, Listener
 
 if TYPE_CHECKING:
@@ -63,47 +61,6 @@ def check_writable(path, min_free: int = MIN_FREE_BYTES) -> None:
             f"{path}: the disk is almost full ({free / 1e6:.1f} MB free, need {min_free / 1e6:.0f} MB); "
             f"free some space or record elsewhere"
         )
-
-
-class _BackgroundLog:
-    """Hands raw chunks to a :class:`~puppet.devices.devlog.LogWriter` on its own thread.
-
-    Writing a record is a system call per chunk, and on a journalling file system a
-    ``write`` can stall for milliseconds while another file is ``fsync``-ed (the
-    take's flush). Queueing costs about a microsecond, so the sample path never
-    waits for the disk; the thread writes each chunk as soon as it is queued, so a
-    crash loses at most the chunks of the last moment.
-    """
-
-    def __init__(self, writer):
-        self.writer = writer
-        self.error: Exception | None = None
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._run, name=f"devlog {writer.path.name}", daemon=True)
-        self._thread.start()
-
-    def write(self, chunk) -> None:
-        self._queue.put(chunk)
-
-    def _run(self) -> None:
-        while True:
-            chunk = self._queue.get()
-            if chunk is None:
-                return
-            if self.error is not None:
-                continue
-            try:
-                self.writer.write(chunk)
-            except (OSError, ValueError) as err:
-                self.error = err
-
-    def close(self) -> None:
-        """Write what is queued, then close the log (raises the first write error, if any)."""
-        self._queue.put(None)
-        self._thread.join()
-        self.writer.close()
-        if self.error is not None:
-            raise self.error
 
 
 class _Recording:
@@ -197,10 +154,10 @@ class TakeRecorder(Listener):
         t0 = time.monotonic() if s.host_clock else s.last_device_t
         try:
             header = _devlog.header_for(device)
-            devlog = _BackgroundLog(_devlog.LogWriter(log_path, header, sidecar=info.kind == "depthcam", t0=t0))
+            devlog = BackgroundLog(_devlog.LogWriter(log_path, header, sidecar=info.kind == "depthcam", t0=t0))
         except OSError as err:
             devlog = None
-            s.notify(f"{log_path}: cannot record the device log ({_reason(err)}); recording the take without it")
+            s.notify(f"{log_path}: cannot record the device log ({reason(err)}); recording the take without it")
         self._recording = _Recording(path, writer, devlog, log_path, t0)
         if self._lost:
             writer.add_event(0.0, "gap_start", device=info.spec, error=device.last_error or "no data")
@@ -309,7 +266,7 @@ class TakeRecorder(Listener):
         notify = self.session.notify
         if rec.devlog is not None and rec.devlog.error is not None and rec.devlog_error is None:
             # The take matters more than its raw log: the log stops, the take goes on.
-            rec.devlog_error = (f"{rec.devlog_path}: cannot write the device log ({_reason(rec.devlog.error)}); "
+            rec.devlog_error = (f"{rec.devlog_path}: cannot write the device log ({reason(rec.devlog.error)}); "
                                 f"the take goes on without it")
             notify(rec.devlog_error)
         err = rec.writer.error
@@ -325,13 +282,6 @@ class TakeRecorder(Listener):
             log.close()
         except (OSError, ValueError) as err:
             if rec.devlog_error is None:
-                rec.devlog_error = f"{rec.devlog_path}: cannot finish the device log ({_reason(err)})"
+                rec.devlog_error = f"{rec.devlog_path}: cannot finish the device log ({reason(err)})"
                 self.session.notify(rec.devlog_error)
 
-
-def _reason(err: Exception) -> str:
-    if isinstance(err, OSError):
-        if err.errno == errno.ENOSPC:
-            return "disk full"
-        return err.strerror or str(err)
-    return str(err)

@@ -311,9 +311,11 @@ class SceneSession:
 
         The take (:class:`~puppet.takes.scene.SceneTakeWriter`) holds every character
         layer's track, starting with its handle now at t = 0; a crash loses at most the
-        last 0.1 s. The take clock is seconds since now for live devices (their samples'
-        host arrival times), and the log's own clock for a replayed log, so a replay as
-        fast as possible records the log's timing.
+        last 0.1 s. Every device's raw chunks go to a device log beside it
+        (:mod:`puppet.session.devlogs`). The take clock is seconds since now for live
+        devices (their samples' host arrival times), and the log's own clock for a
+        replayed log, so a replay as fast as possible records the log's timing (and a
+        log recorded beside a scene take replays to the same take).
         """
         from ..takes.layered import Track
         from ..takes.scene import SceneTakeWriter
@@ -321,13 +323,19 @@ class SceneSession:
         if not self.driven:
             raise PuppetError("no character is driven by a device: nothing to record")
         s = self.session
+        # One raw log per device beside the take, each saying which character it drove (a replay binds it again).
+        drove = [sorted({x.character for x, b in zip(self.rig.layers, s.bindings) if b.source.device == d})
+                 for d in range(len(s.devices))]
+        logs = s.plan_device_logs(path, extra=[{"character": c[0]} if len(c) == 1 else {} for c in drove])
         tracks = []
         for k, (x, src) in enumerate(zip(self.rig.layers, self._sources)):
             layer = self.scene.actor(x.character).rig.layer(x.layer)
             device = None if src.device is None else {"spec": s.devices[src.device].info.spec}
             tracks.append(Track(x.layer, np.zeros(1), s.handles[k][None].copy(), layer.source, device, [],
-                                character=x.character))
-        self._writer = SceneTakeWriter(path, self.scene, tracks, meta=meta)
+                                character=x.character,
+                                devlog=None if src.device is None else logs.file_of(src.device)))
+        self._writer = SceneTakeWriter(path, self.scene, tracks, meta=meta, devlogs=logs.header())
+        s.start_device_logs(logs)  # the take's name is ours (never overwritten): its logs beside it
         self._recording = str(path)
         self._rec_start = time.monotonic()
         self._gap_open = [None] * len(tracks)
@@ -342,7 +350,7 @@ class SceneSession:
         d = s.bindings[i].source.device
         if d is None:
             return
-        t = float(frame.t) - (0.0 if s.devices[d].transport.finite else self._rec_start)
+        t = s.take_time_of(d, float(frame.t))
         if t < 0:
             return
         self._last_t = max(self._last_t, t)
@@ -402,6 +410,7 @@ class SceneSession:
         for k, began in enumerate(self._gap_open):
             if began is not None:
                 writer.event(max(end, began), "gap_end", track=k)
+        self.session.stop_device_logs()
         writer.close()
         return SceneTake.load(path)
 

@@ -75,9 +75,9 @@ class SendControl:
         return self.set_enabled(not self._enabled)
 
     # -- the output interface ---------------------------------------------------------
-    def frame(self, t: float, handle, pose) -> None:
+    def frame(self, t: float, handle, pose, layers=None) -> None:
         if self._enabled and self._output is not None:  # (enabled: opened)
-            self._output.frame(t, handle, pose)
+            self._output.frame(t, handle, pose, layers)
 
     def event(self, name: str, *args) -> None:
         if self._enabled and self._output is not None:

@@ -1,14 +1,18 @@
 """puppet's own OSC namespace, for show control and custom receivers.
 
 Coordinates are puppet's: metres, right-handed, Y up, the character facing +Z;
-quaternions ``w x y z``. One bundle per frame holds ``/puppet/handle``, every
-``/puppet/joint/<name>`` and every ``/puppet/key``; events go as single messages when
-they happen.
+quaternions ``w x y z``. One bundle per frame holds ``/puppet/handle``, with a layered
+rig one ``/puppet/layer/handle`` per layer, every ``/puppet/joint/<name>`` and every
+``/puppet/key``; events go as single messages when they happen.
 
 =============================== ======================================================
 address                         arguments
 =============================== ======================================================
-``/puppet/handle``              ``f x, f y, f z``: the handle, scene frame
+``/puppet/handle``              ``f x, f y, f z``: the handle, scene frame (a layered
+                                rig: the handle of the layer that moved)
+``/puppet/layer/handle``        ``s layer, f x, f y, f z``: a layered rig's every
+                                layer's handle, one message each, in layer order (the
+                                name as an argument: any layer name is one)
 ``/puppet/joint/<name>``        ``f px py pz qw qx qy qz``: the joint's transform,
                                 local (relative to its parent; the root's is its world
                                 transform) or world (``?joints=world``)
@@ -49,6 +53,7 @@ class OscEncoder:
         self._joints = [oscpack.Template(f"/puppet/joint/{name}", (), 7) for name in skeleton.joints]
         self._values = np.empty((len(skeleton), 7))
         self._keys: list[oscpack.Template] = []  # /puppet/key i, one per key index (grown as keys come)
+        self._layers: dict[str, oscpack.Template] = {}  # /puppet/layer/handle s name, one per layer name
 
     def joint_values(self, pose) -> np.ndarray:
         """(m, 7) per joint ``px py pz qw qx qy qz`` (local or world, puppet's frame)."""
@@ -63,9 +68,20 @@ class OscEncoder:
             _frames.joints_into(np.ascontiguousarray(pose.rotations, dtype=np.float64), v, 3)
         return v
 
-    def frame(self, handle, pose, weights=None) -> bytes:
-        """The bundle of one frame; ``weights`` (n,) the keys' weights, or None to send none."""
+    def frame(self, handle, pose, weights=None, layers=None) -> bytes:
+        """The bundle of one frame; ``weights`` (n,) the keys' weights, or None to send none.
+
+        ``layers``: a layered rig's ``(names, handles (L, 3))``, every layer's handle, or None.
+        """
         elements = [self._handle.element(oscpack.floats_be(handle).tobytes())]
+        if layers is not None:
+            names, handles = layers
+            rows = oscpack.floats_be(np.asarray(handles, dtype=np.float64).reshape(len(names), 3))
+            for name, row in zip(names, rows):
+                tpl = self._layers.get(name)
+                if tpl is None:
+                    tpl = self._layers[name] = oscpack.Template("/puppet/layer/handle", (str(name),), 3)
+                elements.append(tpl.element(row.tobytes()))
         values = oscpack.floats_be(self.joint_values(pose))
         elements += [tpl.element(row.tobytes()) for tpl, row in zip(self._joints, values)]
         if weights is not None:

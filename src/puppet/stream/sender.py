@@ -123,8 +123,8 @@ class Stream:
         self._due = t + self.period if due is None or behind else due + self.period
         return True
 
-    def frame(self, t: float, handle, pose, weights=None) -> bool:
-        """Send one frame (if due); True when a datagram went out."""
+    def frame(self, t: float, handle, pose, weights=None, layers=None) -> bool:
+        """Send one frame (if due); True when a datagram went out. ``layers``: see :meth:`StreamOutput.frame`."""
         if self._t0 is None:
             self._t0 = t
         if not self.due(t):
@@ -133,7 +133,7 @@ class Stream:
         if isinstance(encoder, VmcEncoder):
             datagram = encoder.frame(pose, t - self._t0)
         else:
-            datagram = encoder.frame(handle, pose, weights)
+            datagram = encoder.frame(handle, pose, weights, layers)
         return self.sender.send(datagram)
 
     def event(self, name: str, *args) -> None:
@@ -216,8 +216,12 @@ class StreamOutput:
     def targets(self) -> list[Target]:
         return [s.target for s in self.streams]
 
-    def frame(self, t: float, handle, pose) -> None:
-        """Send the pose evaluated for the sample at time ``t`` (seconds); never raises."""
+    def frame(self, t: float, handle, pose, layers=None) -> None:
+        """Send the pose evaluated for the sample at time ``t`` (seconds); never raises.
+
+        ``layers``: a layered rig's ``(names, handles (L, 3))`` — every layer's handle, sent to
+        puppet's OSC namespace as ``/puppet/layer/handle`` (``handle`` is then the layer's that moved).
+        """
         if not self.enabled:
             return
         try:
@@ -225,7 +229,7 @@ class StreamOutput:
             pose = pose.exact_rotations()
             weights = self.weights(handle) if self._want_weights else None
             for stream in self.streams:
-                stream.frame(t, handle, pose, weights)
+                stream.frame(t, handle, pose, weights, layers)
         except Exception as err:  # noqa: BLE001 - the live loop and the take must never stop for an output
             self.failures += 1
             self.last_failure = f"{type(err).__name__}: {err}"

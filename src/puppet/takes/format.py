@@ -31,13 +31,16 @@ folder. Then, in the order they happened, samples and events::
   and ignored.
 
 Names: a take is ``NAME.take.jsonl`` and its raw device log ``NAME.devlog.jsonl``
-beside it; names are never reused (:func:`next_free_path`, :func:`free_take_path`).
+beside it (a layered or scene take recorded from several devices: one log per device,
+``NAME.dev1.devlog.jsonl``, ``NAME.dev2.devlog.jsonl``…, :func:`devlog_paths_for`); names
+are never reused (:func:`next_free_path`, :func:`free_take_path`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import glob
 import json
 import math
 from collections.abc import Callable, Iterable
@@ -156,19 +159,23 @@ def header(rig: Rig | dict[str, Any], device_info: object = None, *, started: _d
     """The header (line 1) of a take recorded against ``rig`` (a :class:`puppet.Rig` or its dict)."""
     from .. import __version__
 
-    started = started or _dt.datetime.now(_dt.UTC)
     out: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,
         "rig": _rig_dict(rig),
         "device": _device_dict(device_info),
-        "started": started.isoformat(timespec="milliseconds"),
+        "started": started_now(started),
         "devlog": devlog,
         "puppet": __version__,
     }
     if meta:
         out["meta"] = meta
     return out
+
+
+def started_now(started: _dt.datetime | None = None) -> str:
+    """A header's ``started``: ``started`` (default now, UTC) in ISO 8601 to the millisecond."""
+    return (started or _dt.datetime.now(_dt.UTC)).isoformat(timespec="milliseconds")
 
 
 def sample_line(t: float, handle: Iterable[float], placement: Iterable[float] | None = None) -> str:
@@ -254,6 +261,40 @@ def devlog_path_for(take_path: PathLike) -> Path:
     return take.with_name(name + DEVLOG_SUFFIX)
 
 
+def devlog_paths_for(take_path: PathLike, devices: int) -> list[Path]:
+    """Where the raw device logs of a take recorded from ``devices`` devices go, one per device.
+
+    One device: ``NAME.devlog.jsonl``, as a plain take's (:func:`devlog_path_for`); several:
+    ``NAME.dev1.devlog.jsonl``, ``NAME.dev2.devlog.jsonl``… in the order the devices were given.
+    """
+    one = devlog_path_for(take_path)
+    if devices == 1:
+        return [one]
+    stem = one.name[: -len(DEVLOG_SUFFIX)]
+    return [one.with_name(f"{stem}.dev{n}{DEVLOG_SUFFIX}") for n in range(1, devices + 1)]
+
+
+def devlogs_beside(take_path: PathLike) -> list[Path]:
+    """The raw device logs that exist beside a take (:func:`devlog_paths_for`'s names), in device order."""
+    one = devlog_path_for(take_path)
+    stem = one.name[: -len(DEVLOG_SUFFIX)]
+    found = []
+    for p in one.parent.glob(f"{glob.escape(stem)}.dev*{DEVLOG_SUFFIX}"):
+        n = p.name[len(stem) + 4: -len(DEVLOG_SUFFIX)]
+        if n.isdigit():
+            found.append((int(n), p))
+    return ([one] if one.exists() else []) + [p for _, p in sorted(found)]
+
+
 def free_take_path(path: PathLike) -> Path:
-    """``path``, or the next ``-2``, ``-3``… name for which neither the take nor its device log exists."""
-    return next_free_path(path, lambda p: p.exists() or devlog_path_for(p).exists())
+    """``path``, or the next ``-2``, ``-3``… name for which neither the take nor any device log of it exists."""
+    return next_free_path(path, lambda p: p.exists() or bool(devlogs_beside(p)))
+
+
+def devlog_files(header: dict[str, Any], path: Path | None) -> list[Path]:
+    """The raw device logs a take's header names (``devlog``, or a layered / scene take's ``devlogs``), each
+    absolute when the take has a ``path`` (they are stored relative to its folder)."""
+    names = [str(x.get("file")) for x in header.get("devlogs") or [] if isinstance(x, dict) and x.get("file")]
+    if not names and header.get("devlog"):
+        names = [str(header["devlog"])]
+    return [(path.parent / n) if path else Path(n) for n in names]

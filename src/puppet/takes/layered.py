@@ -19,7 +19,7 @@ earlier take copies the earlier tracks: a take is self-contained).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,6 +32,7 @@ from ..schema import parse_json
 from . import format as fmt
 from .format import LAYERED_VERSION, Event
 from .reader import write_take_bytes
+from .schema import check_track_header
 from .writer import TakeWriter
 
 if TYPE_CHECKING:
@@ -64,6 +65,10 @@ class Track:
     walk: dict[str, Any] | None = None
     #: in a scene take (:mod:`puppet.takes.scene`): the character whose handle this is
     character: str = ""
+    #: the raw device log of the device that fed this track (relative to the take), None: none
+    devlog: str | None = None
+    #: a track copied from an earlier take (a pass): ``{"take": file, "devlog": its raw log or None}``
+    copied_from: dict[str, Any] | None = None
 
     def _weights(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(j, k, w): the samples around each time and the weight of k (held across gaps and footfalls)."""
@@ -111,6 +116,10 @@ class Track:
         out: dict[str, Any] = {"layer": self.layer, "source": self.source, "device": self.device}
         if self.walk is not None:
             out["walk"] = self.walk
+        if self.devlog is not None:
+            out["devlog"] = self.devlog
+        if self.copied_from is not None:
+            out["copied_from"] = self.copied_from
         if self.character:
             out = {"character": self.character, **out}
         return out
@@ -151,23 +160,35 @@ def walking_poses(layer_rig: Any, track: Track, times: ArrayLike, rigs: tuple[An
     return Pose(root, rotations)
 
 
-def header(rig: LayeredRig, tracks: list[Track], meta: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The header line of a layered take of ``rig`` (a LayeredRig) with ``tracks``."""
-    base = fmt.header(rig.layers[0].rig, None, meta=meta)
-    base["version"] = LAYERED_VERSION
-    base["rig"] = rig.to_dict()
-    base.pop("device", None)
-    base.pop("devlog", None)
-    base["tracks"] = [t.to_header() for t in tracks]
-    return base
+def track_header(version: int, tracks: list[Track], meta: dict[str, Any] | None = None,
+                 devlogs: list[dict[str, Any]] | None = None, started: str | None = None) -> dict[str, Any]:
+    """The header fields a layered (2) and a scene (3) take share: tracks, raw device logs, start, meta.
+
+    ``devlogs``: the raw log of every device the session opened
+    (:meth:`puppet.session.devlogs.DeviceLogs.header`); ``started``: keep this start time
+    (a take written again), else now.
+    """
+    from .. import __version__
+
+    out: dict[str, Any] = {"format": fmt.FORMAT, "version": version}
+    out["started"] = started if started is not None else fmt.started_now()
+    out["devlogs"] = list(devlogs or [])
+    out["puppet"] = __version__
+    if meta:
+        out["meta"] = meta
+    out["tracks"] = [t.to_header() for t in tracks]
+    return out
 
 
-def write(path: PathLike, rig: LayeredRig, tracks: list[Track], events: list[Event] | tuple[Event, ...] = (),
-          meta: dict[str, Any] | None = None) -> Path:
-    """Write a layered take atomically: samples of every track and the events, in time order."""
-    names = [t.layer for t in tracks]
-    if sorted(names) != sorted(rig.names):
-        raise PuppetError(f"a layered take needs one track per layer: layers {rig.names}, tracks {names}")
+def header(rig: LayeredRig, tracks: list[Track], meta: dict[str, Any] | None = None,
+           devlogs: list[dict[str, Any]] | None = None, started: str | None = None) -> dict[str, Any]:
+    """The header line of a layered take of ``rig`` (a LayeredRig) with ``tracks`` (see :func:`track_header`)."""
+    base = track_header(LAYERED_VERSION, tracks, meta, devlogs, started)
+    return {"format": base.pop("format"), "version": base.pop("version"), "rig": rig.to_dict(), **base}
+
+
+def body_lines(tracks: list[Track], events: list[Event] | tuple[Event, ...] = ()) -> list[str]:
+    """Every track's samples, footfalls and gaps and the events, as take lines in time order (after the header)."""
     rows = []
     for i, tr in enumerate(tracks):
         for n, (t, h) in enumerate(zip(tr.times, tr.handles)):
@@ -183,42 +204,43 @@ def write(path: PathLike, rig: LayeredRig, tracks: list[Track], events: list[Eve
     for e in events:
         rows.append((float(e.t), 0, fmt.dumps(e.to_json())))
     rows.sort(key=lambda r: (r[0], r[1]))
-    lines = [fmt.dumps(header(rig, tracks, meta))] + [r[2] for r in rows]
+    return [r[2] for r in rows]
+
+
+def write_lines(path: PathLike, head: dict[str, Any], tracks: list[Track],
+                events: list[Event] | tuple[Event, ...] = ()) -> Path:
+    """Write a take of tracks (layered or scene) atomically: ``head``, then :func:`body_lines`."""
     target = Path(path)
+    lines = [fmt.dumps(head)] + body_lines(tracks, events)
     write_take_bytes(target, ("\n".join(lines) + "\n").encode())
     return target
 
 
-class LayeredTakeWriter(TakeWriter):
-    """Record a layered take line by line, so that a crash loses almost nothing.
+def write(path: PathLike, rig: LayeredRig, tracks: list[Track], events: list[Event] | tuple[Event, ...] = (),
+          meta: dict[str, Any] | None = None, devlogs: list[dict[str, Any]] | None = None,
+          started: str | None = None) -> Path:
+    """Write a layered take atomically: samples of every track and the events, in time order."""
+    names = [t.layer for t in tracks]
+    if sorted(names) != sorted(rig.names):
+        raise PuppetError(f"a layered take needs one track per layer: layers {rig.names}, tracks {names}")
+    return write_lines(path, header(rig, tracks, meta, devlogs, started), tracks, events)
 
-    The header (the layers' rig and every track's layer, source and device) goes to
-    disk at once; samples, gaps and events follow as they happen and are flushed by
-    :class:`~puppet.takes.writer.TakeWriter`'s background thread (at least every
-    ``flush_interval`` s). Lines of different tracks need not be in time order (a pass
-    writes the tracks it copies first); each track's own samples must not go back. A
-    take cut by a crash loads with the partial last line dropped, and ``puppet take
-    repair`` rewrites it cleanly, track by track.
 
-    Parameters
-    ----------
-    path : str or Path
-        The take file; it must not exist (takes are never overwritten).
-    rig : LayeredRig
-    tracks : list of Track
-        One per layer, in the order their ``track`` numbers are written (their samples
-        are not written here: :meth:`add_track` writes a whole copied track).
-    meta : dict, optional
+class TrackTakeWriter(TakeWriter):
+    """Record a take of tracks (layered, scene) line by line, so that a crash loses almost nothing.
+
+    The header ``head`` goes to disk at once; samples, gaps and events follow as they
+    happen and are flushed by :class:`~puppet.takes.writer.TakeWriter`'s background
+    thread (at least every ``flush_interval`` s). Lines of different tracks need not be
+    in time order (a pass writes the tracks it copies first; devices have their own
+    clocks); each track's own samples must not go back. A take cut by a crash loads
+    with the partial last line dropped, and ``puppet take repair`` rewrites it
+    cleanly, track by track.
     """
 
-    def __init__(self, path: PathLike, rig: LayeredRig, tracks: list[Track], meta: dict[str, Any] | None = None,
-                 flush_interval: float = 0.1):
-        names = [t.layer for t in tracks]
-        if sorted(names) != sorted(rig.names):
-            raise PuppetError(f"a layered take needs one track per layer: layers {rig.names}, tracks {names}")
-        self._track_t = [-np.inf] * len(tracks)
-        super().__init__(path, rig.layers[0].rig, flush_interval=flush_interval,
-                         header=header(rig, tracks, meta))
+    def __init__(self, path: PathLike, head: dict[str, Any], n_tracks: int, flush_interval: float = 0.1):
+        self._track_t = [-np.inf] * n_tracks
+        super().__init__(path, {}, flush_interval=flush_interval, header=head)
 
     def _check_t(self, t: float) -> float:
         s = float(t)  # events of copied tracks and live ones interleave: only finite is required
@@ -248,6 +270,33 @@ class LayeredTakeWriter(TakeWriter):
         with self._lock:
             self._ensure_open()
             self._pending.append(line)
+
+
+class LayeredTakeWriter(TrackTakeWriter):
+    """Record a layered take line by line (:class:`TrackTakeWriter`): one track per layer.
+
+    The header holds the layers' rig and every track's layer, source, device and raw
+    device log.
+
+    Parameters
+    ----------
+    path : str or Path
+        The take file; it must not exist (takes are never overwritten).
+    rig : LayeredRig
+    tracks : list of Track
+        One per layer, in the order their ``track`` numbers are written (their samples
+        are not written here: :meth:`add_track` writes a whole copied track).
+    meta : dict, optional
+    devlogs : list of dict, optional
+        The raw device logs recorded beside it (the header's ``devlogs``).
+    """
+
+    def __init__(self, path: PathLike, rig: LayeredRig, tracks: list[Track], meta: dict[str, Any] | None = None,
+                 flush_interval: float = 0.1, devlogs: list[dict[str, Any]] | None = None):
+        names = [t.layer for t in tracks]
+        if sorted(names) != sorted(rig.names):
+            raise PuppetError(f"a layered take needs one track per layer: layers {rig.names}, tracks {names}")
+        super().__init__(path, header(rig, tracks, meta, devlogs), len(tracks), flush_interval)
 
     def add_stance(self, track: int, tr: Track, t: float, mirror: bool) -> None:
         """A walking track's footfall at ``t`` (see :class:`Track`)."""
@@ -290,14 +339,16 @@ def parse(path: PathLike) -> tuple[dict[str, Any], LayeredRig, list[Track], list
     A last line cut by a crash (or zero bytes a power cut left) is dropped
     (``truncated``); any other damaged line is an error that says to repair the take.
     """
-    p = _parse(Path(path), lenient=False)
+    p = parse_tracks(Path(path), False, _layered_specs)
     return p.header, p.rig, p.tracks, p.events, p.truncated
 
 
 @dataclass
-class _Parsed:
+class Parsed:
+    """A take of tracks as read: header, what its header embeds (a LayeredRig, a Scene), tracks, events."""
+
     header: dict[str, Any]
-    rig: LayeredRig
+    rig: Any
     tracks: list[Track]
     events: list[Event]
     truncated: bool
@@ -305,9 +356,28 @@ class _Parsed:
     good_lines: list[bytes]  # the header and every good line, as they were (for repair)
 
 
-def _parse(path: Path, lenient: bool) -> _Parsed:
+def _layered_specs(head: dict[str, Any], path: Path) -> tuple[LayeredRig, list[dict[str, Any]]]:
+    """A layered take's rig and track entries, checked: each names a layer of the rig."""
     from ..layers import LayeredRig
 
+    rig = LayeredRig.from_dict(head.get("rig"), f"{path}:1: rig")
+    specs = head.get("tracks")
+    if not isinstance(specs, list) or not specs:
+        raise FileFormatError(path, "must list one track per layer", "tracks", line=1)
+    for i, spec in enumerate(specs):
+        if not isinstance(spec, dict) or spec.get("layer") not in rig.names:
+            raise FileFormatError(path, f"must name a layer of the rig ({', '.join(rig.names)})",
+                                  f"tracks[{i}].layer", line=1)
+    return rig, specs
+
+
+def parse_tracks(path: Path, lenient: bool,
+                 describe: Callable[[dict[str, Any], Path], tuple[Any, list[dict[str, Any]]]]) -> Parsed:
+    """Read a take of tracks (layered, scene): ``describe(header, path)`` checks what the header embeds and
+    returns it with the track entries; the lines after it are read here, errors naming the line.
+
+    ``lenient``: damaged lines are left out and listed (for repair) instead of raising.
+    """
     try:
         raw = path.read_bytes()
     except OSError as err:
@@ -324,14 +394,10 @@ def _parse(path: Path, lenient: bool) -> _Parsed:
         head = parse_json(lines[0])
     except (ValueError, UnicodeDecodeError):
         raise FileFormatError(path, "not a puppet take (the first line is not a JSON header)", line=1) from None
-    rig = LayeredRig.from_dict(head.get("rig"), f"{path}:1: rig")
-    specs = head.get("tracks")
-    if not isinstance(specs, list) or not specs:
-        raise FileFormatError(path, "must list one track per layer", "tracks", line=1)
-    for i, spec in enumerate(specs):
-        if not isinstance(spec, dict) or spec.get("layer") not in rig.names:
-            raise FileFormatError(path, f"must name a layer of the rig ({', '.join(rig.names)})",
-                                  f"tracks[{i}].layer", line=1)
+    if not isinstance(head, dict):
+        raise FileFormatError(path, "not a puppet take (the first line is not a JSON header)", line=1)
+    rig, specs = describe(head, path)
+    check_track_header(head, path)
     times: list[list[float]] = [[] for _ in specs]
     handles: list[list[Any]] = [[] for _ in specs]
     gaps: list[list[tuple[float, float]]] = [[] for _ in specs]
@@ -404,8 +470,10 @@ def _parse(path: Path, lenient: bool) -> _Parsed:
                                       f"{fmt.PLACEMENT_FIELD!r} placement", f"tracks[{i}].walk", line=1)
             place = np.asarray(placements[i], dtype=np.float64).reshape(-1, 3)
         tracks.append(Track(spec["layer"], ts, np.asarray(handles[i], dtype=np.float64).reshape(-1, 3),
-                            str(spec.get("source", "")), spec.get("device"), gaps[i], place, stances[i], walk))
-    return _Parsed(head, rig, tracks, events, truncated, bad, good)
+                            str(spec.get("source", "")), spec.get("device"), gaps[i], place, stances[i], walk,
+                            character=str(spec.get("character", "")), devlog=spec.get("devlog"),
+                            copied_from=spec.get("copied_from")))
+    return Parsed(head, rig, tracks, events, truncated, bad, good)
 
 
 def _numbers3(v: Any) -> bool:
@@ -433,9 +501,9 @@ def _record(line: bytes, n_tracks: int) -> tuple[dict[str, Any], float, int | No
     return obj, float(t), track, None
 
 
-def repair_lines(path: PathLike) -> _Parsed:
+def repair_lines(path: PathLike) -> Parsed:
     """The layered take at ``path`` read leniently (damaged lines and a cut last line left out)."""
-    return _parse(Path(path), lenient=True)
+    return parse_tracks(Path(path), True, _layered_specs)
 
 
 def combined_times(tracks: list[Track]) -> np.ndarray:

@@ -256,14 +256,29 @@ def _is_num(v: object) -> bool:
 
 
 def _cut_header(path: Path) -> str:
-    """What to say about a take whose header line (it holds the rig) ends mid-way."""
-    from .format import devlog_path_for
+    """What to say about a take whose header line (it holds the rig) ends mid-way.
+
+    With the raw device log(s) beside it, how to make the take again from them: a plain
+    take's log with the rig; the logs of a layered or scene take (their headers say
+    where the take started, ``take_start``) into the layered rig or the scene.
+    """
+    from ..devices.devlog import LogReader
+    from .format import devlogs_beside
 
     text = "the take looks cut off inside its header line, which holds the rig: it cannot be repaired"
-    devlog = devlog_path_for(path)
-    if devlog.exists():
-        text += f"; make it again from its device log: puppet replay {devlog} --speed 0 --headless --record NEW"
-    return text
+    logs = devlogs_beside(path)
+    if not logs:
+        return text
+    try:
+        tracks = any("take_start" in LogReader(p).header for p in logs)
+    except FileFormatError:
+        tracks = len(logs) > 1
+    names = " ".join(str(p) for p in logs)
+    if not tracks:
+        return text + f"; make it again from its device log: puppet replay {names} --speed 0 --headless --record NEW"
+    return (text + f"; make it again from its device log{'s' if len(logs) > 1 else ''}: puppet replay {names} "
+            "--rig RIG --speed 0 --headless --record NEW (RIG: the layered rig it was recorded with; a scene "
+            "take: --scene SCENE instead of --rig)")
 
 
 def parse_header(path: Path, line: bytes) -> dict[str, Any]:

@@ -1,4 +1,4 @@
-"""Repairing a take a crash cut: plain takes line by line, layered takes track by track.
+"""Repairing a take a crash cut: plain takes line by line, layered and scene takes track by track.
 
 The original is kept beside the take (``NAME.take.jsonl.orig``), the repaired take is
 written atomically, and an intact take is left untouched.
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from . import layered, reader
+from . import layered, reader, scene
 from .reader import write_take_bytes
 
 if TYPE_CHECKING:
@@ -58,8 +58,8 @@ def repair(path: PathLike) -> RepairReport:
     samples, and :class:`FileFormatError` is raised.
     """
     take = Path(path)
-    if layered.is_layered(take):  # one track per layer: each keeps every good sample
-        lp = layered.repair_lines(take)
+    if layered.is_layered(take) or scene.is_scene_take(take):  # tracks: each keeps every good sample
+        lp = (layered.repair_lines if layered.is_layered(take) else scene.repair_lines)(take)
         samples, events = sum(len(t.times) for t in lp.tracks), len(lp.events)
         tracks = tuple((t.layer, len(t.times)) for t in lp.tracks)
         truncated, bad_lines, good_lines = lp.truncated, lp.bad_lines, lp.good_lines

@@ -5,15 +5,19 @@ layered take whose tracks also say which character they drove, and whose header 
 the whole scene (each character's rig embedded, so the take stands alone)::
 
     {"format": "puppet-take", "version": 3, "scene": {<Scene.to_dict(embed=True)>},
-     "tracks": [{"character": "alice", "layer": "main", "source": "", "device": {<DeviceInfo>} | null},
+     "tracks": [{"character": "alice", "layer": "main", "source": "", "device": {<DeviceInfo>} | null,
+                 "devlog": "take1.devlog.jsonl"},
                 {"character": "bob", "layer": "main", "source": "", "device": null}, ...],
+     "devlogs": [{"file": "take1.devlog.jsonl", "device": "spacemouse", "take_start": 0.0}],
      "started": ..., "puppet": ..., "meta": {...}}
     {"t": 0.016, "track": 0, "handle": [0.1, 1.2, 0.3]}
     {"t": 0.800, "event": "gap_start", "track": 0}
     {"t": 2.000, "event": "marker", "label": "bow"}
 
-The sample, gap and event lines are a layered take's (:mod:`puppet.takes.layered`, read
-and written by the same code). Every layer of every character has one track; a
+The header's ``devlogs`` and the tracks' ``devlog`` are a layered take's: the raw log of
+every device the session opened, beside the take (:mod:`puppet.session.devlogs`). The
+sample, gap and event lines are a layered take's too (:mod:`puppet.takes.layered`, read,
+written, recorded and repaired by the same code). Every layer of every character has one track; a
 character no device drove in the take has a track holding the handle it stood at (one
 sample), so the take replays and exports every character. Handles are in each
 character's own frame; its placement (in the embedded scene) puts it in the world.
@@ -21,24 +25,21 @@ character's own frame; its placement (in the embedded scene) puts it in the worl
 
 from __future__ import annotations
 
-import os
-import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..atomic import fsync_dir
 from ..engine.placement import place_root
 from ..engine.skeleton import Pose
-from ..errors import FileFormatError, PuppetError
+from ..errors import FileFormatError
 from ..scene import Scene
 from ..schema import parse_json
 from . import format as fmt
 from .format import SCENE_VERSION, Event
-from .layered import Track, combined_times
-from .reader import write_take_bytes
+from .layered import Parsed, Track, TrackTakeWriter, combined_times, parse_tracks, track_header, write_lines
+from .timeline import Timeline
 
 if TYPE_CHECKING:
     from ..atomic import PathLike
@@ -54,7 +55,7 @@ def is_scene_take(path: PathLike) -> bool:
     return isinstance(head, dict) and head.get("format") == fmt.FORMAT and head.get("version") == SCENE_VERSION
 
 
-class SceneTake:
+class SceneTake(Timeline):
     """A take of a scene: the scene (rigs embedded), one handle track per character layer, events.
 
     Attributes
@@ -70,6 +71,8 @@ class SceneTake:
         Every track's sample times, merged (seconds).
     """
 
+    KIND = "scene take"
+
     def __init__(self, header: dict[str, Any], scene: Scene, tracks: list[Track], events: list[Event],
                  path: PathLike | None = None, truncated: bool = False):
         self.header = header
@@ -84,76 +87,31 @@ class SceneTake:
     # -- construction ------------------------------------------------------------
     @classmethod
     def from_tracks(cls, scene: Scene, tracks: list[Track], events: list[Event] | tuple[Event, ...] = (),
-                    meta: dict[str, Any] | None = None) -> SceneTake:
+                    meta: dict[str, Any] | None = None, devlogs: list[dict[str, Any]] | None = None) -> SceneTake:
         """A scene take in memory; :meth:`save` writes it."""
-        return cls(header(scene, tracks, meta), scene, tracks, list(events))
+        return cls(header(scene, tracks, meta, devlogs), scene, tracks, list(events))
 
     @classmethod
     def load(cls, path: PathLike) -> SceneTake:
-        """Read a scene take; a line cut by a crash at the end is dropped (``.truncated``)."""
-        path = Path(path)
-        try:
-            raw = path.read_bytes()
-        except OSError as err:
-            raise FileFormatError(path, f"cannot read: {err.strerror or err}") from None
-        truncated = bool(raw) and not raw.endswith(b"\n")
-        lines = raw.split(b"\n")
-        if truncated:
-            lines = lines[:-1]
-        if not lines or not lines[0].strip():
-            raise FileFormatError(path, "empty: not a puppet take", line=1)
-        try:
-            head = parse_json(lines[0])
-        except ValueError:
-            raise FileFormatError(path, "not a puppet take (the first line is not a JSON header)", line=1) from None
-        if not isinstance(head, dict) or head.get("version") != SCENE_VERSION:
-            raise FileFormatError(path, f"not a scene take (version must be {SCENE_VERSION})", "version", line=1)
-        scene = Scene.from_dict(head.get("scene"), f"{path}:1: scene")
-        specs = head.get("tracks")
-        if not isinstance(specs, list) or not specs:
-            raise FileFormatError(path, "must list one track per character layer", "tracks", line=1)
-        for i, spec in enumerate(specs):
-            if not isinstance(spec, dict) or spec.get("character") not in scene.names:
-                raise FileFormatError(path, f"must name a character of the scene ({', '.join(scene.names)})",
-                                      f"tracks[{i}].character", line=1)
-            layers = scene.actor(spec["character"]).rig.names
-            if spec.get("layer") not in layers:
-                raise FileFormatError(path, f"must name a layer of {spec['character']!r}'s rig ({', '.join(layers)})",
-                                      f"tracks[{i}].layer", line=1)
-        tracks, events = read_lines(path, lines, specs)
-        return cls(head, scene, tracks, events, path=path, truncated=truncated)
+        """Read a scene take; a line cut by a crash at the end is dropped (``.truncated``); any other damaged
+        line is an error naming it (``puppet take repair`` drops it)."""
+        p = parse_tracks(Path(path), False, _scene_specs)
+        return cls(p.header, p.rig, p.tracks, p.events, path=path, truncated=p.truncated)
 
     def save(self, path: PathLike) -> Path:
         """Write the whole take atomically."""
-        target = Path(path)
-        lines = [fmt.dumps(self.header)] + body_lines(self.tracks, self.events)
-        write_take_bytes(target, ("\n".join(lines) + "\n").encode())
-        self.path = target
-        return target
+        self.path = write_lines(path, self.header, self.tracks, self.events)
+        return self.path
 
     # -- what it holds -----------------------------------------------------------
-    def __len__(self) -> int:
-        return int(self.times.shape[0])
-
     def __repr__(self) -> str:
         name = self.path.name if self.path else "<memory>"
         return f"SceneTake({name}, {', '.join(self.scene.names)}, {len(self)} samples, {self.duration:.3f} s)"
 
     @property
-    def source(self) -> str:
-        return str(self.path) if self.path else "<scene take>"
-
-    @property
-    def duration(self) -> float:
-        return float(self.times[-1] - self.times[0]) if len(self) > 1 else 0.0
-
-    @property
-    def started(self) -> str | None:
-        started: str | None = self.header.get("started")
-        return started
-
-    def markers(self) -> list[Event]:
-        return [e for e in self.events if e.kind == "marker"]
+    def devlogs(self) -> list[Path]:
+        """The raw device logs recorded beside the take, one per device (absolute when it has a path)."""
+        return fmt.devlog_files(self.header, self.path)
 
     def tracks_of(self, name: str) -> list[Track]:
         """The tracks of character ``name``, in its rig's layer order."""
@@ -164,15 +122,6 @@ class SceneTake:
     def driven(self) -> list[str]:
         """The characters some device drove in this take (the others hold the one handle they started at)."""
         return [name for name in self.scene.names if any(len(t.times) > 1 for t in self.tracks_of(name))]
-
-    def require_samples(self, n: int = 2, what: str = "export") -> None:
-        if len(self) < n or (n >= 2 and self.duration <= 0):
-            raise PuppetError(f"{self.source}: cannot {what}: the take has {len(self)} sample time"
-                              f"{'s' if len(self) != 1 else ''} (record at least {n})")
-
-    def frame_times(self, fps: float) -> np.ndarray:
-        """Times (s, take clock) of frames at ``fps`` from the first sample to the last (every character's)."""
-        return self.actor_take(self.scene.names[0]).frame_times(fps)
 
     # -- per character -------------------------------------------------------------
     def actor_take(self, name: str) -> Take:
@@ -223,17 +172,37 @@ class SceneTake:
         return np.stack([actor.world_handle(t.sample_at(times)) for t in self.tracks_of(name)])
 
 
-def header(scene: Scene, tracks: list[Track], meta: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The header line of a scene take of ``scene`` with ``tracks``."""
-    first = scene.actors[0].main
-    base = fmt.header(first, None, meta=meta)
-    base["version"] = SCENE_VERSION
-    del base["rig"]
-    base.pop("device", None)
-    base.pop("devlog", None)
-    base["scene"] = scene.to_dict(embed=True)
-    base["tracks"] = [t.to_header() for t in tracks]
-    return base
+def header(scene: Scene, tracks: list[Track], meta: dict[str, Any] | None = None,
+           devlogs: list[dict[str, Any]] | None = None) -> dict[str, Any]:
+    """The header line of a scene take of ``scene`` with ``tracks`` (the rest as a layered take's,
+    :func:`puppet.takes.layered.track_header`)."""
+    base = track_header(SCENE_VERSION, tracks, meta, devlogs)
+    return {"format": base.pop("format"), "version": base.pop("version"), "scene": scene.to_dict(embed=True),
+            **base}
+
+
+def _scene_specs(head: dict[str, Any], path: Path) -> tuple[Scene, list[dict[str, Any]]]:
+    """A scene take's scene and track entries, checked: each names a character and one of its layers."""
+    if head.get("version") != SCENE_VERSION:
+        raise FileFormatError(path, f"not a scene take (version must be {SCENE_VERSION})", "version", line=1)
+    scene = Scene.from_dict(head.get("scene"), f"{path}:1: scene")
+    specs = head.get("tracks")
+    if not isinstance(specs, list) or not specs:
+        raise FileFormatError(path, "must list one track per character layer", "tracks", line=1)
+    for i, spec in enumerate(specs):
+        if not isinstance(spec, dict) or spec.get("character") not in scene.names:
+            raise FileFormatError(path, f"must name a character of the scene ({', '.join(scene.names)})",
+                                  f"tracks[{i}].character", line=1)
+        layers = scene.actor(spec["character"]).rig.names
+        if spec.get("layer") not in layers:
+            raise FileFormatError(path, f"must name a layer of {spec['character']!r}'s rig ({', '.join(layers)})",
+                                  f"tracks[{i}].layer", line=1)
+    return scene, specs
+
+
+def repair_lines(path: PathLike) -> Parsed:
+    """The scene take at ``path`` read leniently (damaged lines and a cut last line left out)."""
+    return parse_tracks(Path(path), True, _scene_specs)
 
 
 def _check_tracks(scene: Scene, tracks: list[Track], source: str) -> None:
@@ -259,147 +228,29 @@ def _check_tracks(scene: Scene, tracks: list[Track], source: str) -> None:
                                   "tracks")
 
 
-class SceneTakeWriter:
+class SceneTakeWriter(TrackTakeWriter):
     """Writes a scene take while it is recorded: a crash loses at most ``flush_interval`` s of it.
 
-    The header (the scene, every track) goes to disk at once, then every track's start
-    handle at t = 0, then samples, gaps and markers as they come, handed to the
-    operating system and ``fsync``-ed at least every ``flush_interval`` seconds of
-    recording (checked as lines are added: the live loop adds them). A failed write
-    (a full disk) keeps the lines in memory and retries; :meth:`close` raises
-    :class:`PuppetError` if they still cannot be written. Within a track, times must
-    not decrease (tracks of different devices may interleave: each has its own clock).
+    A :class:`~puppet.takes.layered.TrackTakeWriter` (the header at once, lines flushed
+    and ``fsync``-ed by its background thread) whose header holds the scene, and which
+    starts every track with its handle at t = 0. Within a track, times never go back
+    (a sample is moved up to its track's last time); tracks of different devices
+    interleave (each device has its own clock).
     """
 
     def __init__(self, path: PathLike, scene: Scene, tracks: list[Track], meta: dict[str, Any] | None = None,
-                 flush_interval: float = 0.1):
-        self.path = Path(path)
-        self.flush_interval = float(flush_interval)
-        head = fmt.dumps(header(scene, tracks, meta)) + "\n"
-        try:
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        except FileExistsError:
-            raise PuppetError(f"{self.path}: a take already exists there; choose another name "
-                              "(takes are never overwritten)") from None
-        except OSError as err:
-            raise PuppetError(f"{self.path}: cannot record a take here: {err.strerror}") from None
-        self._pending = [head] + [
-            fmt.dumps({"t": 0.0, "track": i, "handle": [round(float(v), 6) for v in t.handles[0]]}) + "\n"
-            for i, t in enumerate(tracks)]
-        self._last = [0.0] * len(tracks)
-        self._flushed = time.monotonic()
-        self.error: str | None = None
-        if not self.flush():
-            os.close(self._fd)
-            raise PuppetError(self.error or f"{self.path}: cannot write the take")
-        fsync_dir(self.path.absolute().parent)
+                 flush_interval: float = 0.1, devlogs: list[dict[str, Any]] | None = None):
+        super().__init__(path, header(scene, tracks, meta, devlogs), len(tracks), flush_interval)
+        for i, t in enumerate(tracks):
+            self.add_track_sample(i, 0.0, t.handles[0])
 
     def sample(self, t: float, track: int, handle: ArrayLike) -> None:
         """Track ``track``'s handle (3,) metres at ``t`` seconds."""
-        t = max(float(t), self._last[track])
-        self._last[track] = t
-        h = np.asarray(handle, dtype=np.float64).reshape(3)
-        self._pending.append(fmt.dumps({"t": round(t, 6), "track": track,
-                                        "handle": [round(float(v), 6) for v in h]}) + "\n")
-        self._tick()
+        self.add_track_sample(track, max(float(t), self._track_t[track]), np.asarray(handle, dtype=np.float64))
 
     def event(self, t: float, kind: str, **data: Any) -> None:
-        """An event line (``gap_start``/``gap_end`` with ``track``, ``marker`` with ``label``)."""
-        fmt.check_event(kind, data)
-        self._pending.append(fmt.dumps(fmt.event_record(t, kind, data)) + "\n")
-        self._tick()
-
-    def _tick(self) -> None:
-        if time.monotonic() - self._flushed >= self.flush_interval:
-            self.flush()
-
-    def flush(self) -> bool:
-        """Write what is pending and ``fsync``; True if everything is on disk."""
-        data = "".join(self._pending).encode()
-        self._pending = []
-        self._flushed = time.monotonic()
-        try:
-            while data:
-                data = data[os.write(self._fd, data):]
-            os.fsync(self._fd)
-        except OSError as err:
-            self._pending = [data.decode()]
-            self.error = f"{self.path}: cannot write the take ({err.strerror}); {len(data)} bytes kept in memory"
-            return False
-        self.error = None
-        return True
-
-    def close(self) -> None:
-        ok = self.flush()
-        os.close(self._fd)
-        if not ok:
-            raise PuppetError(self.error or f"{self.path}: cannot write the take")
-
-
-def read_lines(path: Path, lines: list[bytes], specs: list[dict[str, Any]]) -> tuple[list[Track], list[Event]]:
-    """The tracks (one per header entry of ``specs``) and events of a take's lines after the header.
-
-    Shared by layered takes and scene takes (:mod:`puppet.takes.scene`), whose samples and
-    gaps are the same ``{"t", "track", "handle"}`` lines; errors name the line.
-    """
-    times: list[list[float]] = [[] for _ in specs]
-    handles: list[list[Any]] = [[] for _ in specs]
-    gaps: list[list[tuple[float, float]]] = [[] for _ in specs]
-    open_gap: list[float | None] = [None] * len(specs)
-    events = []
-    for n, line in enumerate(lines[1:], start=2):
-        if not line.strip():
-            continue
-        try:
-            obj = parse_json(line)
-            t = float(obj["t"])
-        except (ValueError, KeyError, TypeError):
-            raise FileFormatError(path, "not a take line (JSON with a time t)", line=n) from None
-        track = obj.get("track")
-        if track is not None and not (isinstance(track, int) and 0 <= track < len(specs)):
-            raise FileFormatError(path, f"must be a track number 0..{len(specs) - 1}", "track", line=n)
-        kind = obj.get("event")
-        if kind is None:
-            h = obj.get("handle")
-            numbers = isinstance(h, list) and len(h) == 3 and all(isinstance(v, (int, float)) for v in h)
-            if track is None or not numbers:
-                raise FileFormatError(path, "a sample needs a track and a handle [x, y, z]", "handle", line=n)
-            times[track].append(t)
-            handles[track].append(h)
-        elif kind == "gap_start" and track is not None:
-            open_gap[track] = t
-        elif kind == "gap_end" and track is not None:
-            began = open_gap[track]
-            if began is not None:
-                gaps[track].append((began, t))
-            open_gap[track] = None
+        """An event line: ``gap_start``/``gap_end`` with ``track``, ``marker`` with ``label``."""
+        if "track" in data:
+            self.add_track_event(int(data["track"]), t, kind)
         else:
-            events.append(Event(t, kind, {k: v for k, v in obj.items() if k not in ("t", "event")}))
-    tracks = []
-    for i, spec in enumerate(specs):
-        ts = np.asarray(times[i], dtype=np.float64)
-        if np.any(np.diff(ts) < 0):
-            raise FileFormatError(path, f"track {spec['layer']!r}: times must not decrease", "t")
-        began = open_gap[i]
-        if began is not None:
-            gaps[i].append((began, float(ts[-1]) if ts.size else began))
-        tracks.append(Track(spec["layer"], ts, np.asarray(handles[i], dtype=np.float64).reshape(-1, 3),
-                            str(spec.get("source", "")), spec.get("device"), gaps[i],
-                            character=str(spec.get("character", ""))))
-    return tracks, events
-
-
-def body_lines(tracks: list[Track], events: list[Event] | tuple[Event, ...] = ()) -> list[str]:
-    """Every track's samples and gaps and the events, as take lines in time order (after the header)."""
-    rows = []
-    for i, tr in enumerate(tracks):
-        for t, h in zip(tr.times, tr.handles):
-            rows.append((float(t), 1, fmt.dumps({"t": round(float(t), 6), "track": i,
-                                                   "handle": [round(float(v), 6) for v in h]})))
-        for start, end in tr.gaps:
-            rows.append((float(start), 0, fmt.dumps({"t": round(float(start), 6), "event": "gap_start", "track": i})))
-            rows.append((float(end), 0, fmt.dumps({"t": round(float(end), 6), "event": "gap_end", "track": i})))
-    for e in events:
-        rows.append((float(e.t), 0, fmt.dumps(e.to_json())))
-    rows.sort(key=lambda r: (r[0], r[1]))
-    return [r[2] for r in rows]
+            self.add_event(t, kind, **data)

@@ -46,6 +46,18 @@ HEADER_SCHEMA = Object({
     "meta": Nullable(_META),
 }, extra="keep", expected="a take header object")
 
+#: A layered or scene take's raw device logs (``devlogs``) and each track's provenance.
+_FILE = String(nonempty=True, max_len=4096)
+_DEVLOGS = Object({
+    "devlogs": Nullable(List(Object({"file": Field(_FILE, required=True), "device": String(),
+                                     "take_start": Number(ge=-MAX_SECONDS, le=MAX_SECONDS)}, extra="keep",
+                                    expected="a device log object with its file"), 0, 10_000)),
+}, expected="a take header object")
+_TRACK = Object({
+    "devlog": Nullable(_FILE),
+    "copied_from": Nullable(Object({"take": Nullable(_FILE), "devlog": Nullable(_FILE)}, extra="keep")),
+}, expected="a track object")
+
 _INDEX = Field(Integer(ge=0, le=10_000_000), required=True)
 _POSITION = Field(Vector(3, MAX_POSITION), required=True)
 _POSE = Object({
@@ -71,6 +83,17 @@ def check_header(header: Any, source: Any) -> dict[str, Any]:
     """The header, checked; a bad field is a FileFormatError naming ``source``, line 1 and the field."""
     checked: dict[str, Any] = check(HEADER_SCHEMA, header, source, line=1)
     return checked
+
+
+def check_track_header(header: dict[str, Any], source: Any) -> None:
+    """A layered or scene take's header: its ``devlogs`` and each track's raw log and provenance (the tracks'
+    other fields are checked by the take's reader, which knows the rig's layers)."""
+    check(_DEVLOGS, {"devlogs": header.get("devlogs")}, source, line=1)  # (the rest is checked by its reader)
+    tracks = header.get("tracks")
+    for i, spec in enumerate(tracks if isinstance(tracks, list) else []):
+        if isinstance(spec, dict):
+            mine = {k: spec[k] for k in ("devlog", "copied_from") if k in spec}
+            check(_TRACK, mine, source, f"tracks[{i}]", line=1)
 
 
 def check_event(kind: str, data: dict[str, Any], source: Any, line: int | None) -> dict[str, Any]:

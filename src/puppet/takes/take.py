@@ -14,7 +14,6 @@ This module is the take's data and its resampling; the file format is
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -28,18 +27,14 @@ from ..errors import PuppetError
 from . import format as fmt
 from . import layered, poses, reader
 from .format import Event
+from .timeline import Timeline
 
 if TYPE_CHECKING:
     from ..atomic import PathLike
     from ..engine.rig import Rig
     from ..layers import LayeredRig
 
-#: Most frames resampled at once (69 min at 240 fps, 9 h at 30 fps; ~1.6 GB of humanoid
-#: poses): a bound so a take with a stray far-future sample cannot allocate without limit.
-MAX_FRAMES = 1_000_000
-
-
-class Take:
+class Take(Timeline):
     """A recorded (or generated) take.
 
     Attributes
@@ -100,10 +95,15 @@ class Take:
 
     @classmethod
     def from_tracks(cls, rig: LayeredRig, tracks: Iterable[layered.Track], events: Iterable[Event] = (),
-                    meta: dict[str, Any] | None = None) -> Take:
-        """A layered take in memory: ``rig`` a LayeredRig, ``tracks`` one :class:`~.layered.Track` per layer."""
+                    meta: dict[str, Any] | None = None, devlogs: list[dict[str, Any]] | None = None,
+                    started: str | None = None) -> Take:
+        """A layered take in memory: ``rig`` a LayeredRig, ``tracks`` one :class:`~.layered.Track` per layer.
+
+        ``devlogs``: the raw device logs recorded beside it (the header's ``devlogs``);
+        ``started``: when it was recorded (ISO 8601; default now).
+        """
         tracks = list(tracks)
-        head = layered.header(rig, tracks, meta)
+        head = layered.header(rig, tracks, meta, devlogs, started)
         return cls._layered(head, rig, tracks, list(events))
 
     @classmethod
@@ -136,7 +136,8 @@ class Take:
         """Write the whole take atomically (temporary file + rename)."""
         target = Path(path)
         if self.tracks is not None and self._layers is not None:
-            layered.write(target, self._layers, self.tracks, self.events, self.header.get("meta"))
+            layered.write(target, self._layers, self.tracks, self.events, self.header.get("meta"),
+                          self.header.get("devlogs"), self.header.get("started"))
             self.path = target
             return target
         lines = [fmt.dumps(self.header)]
@@ -155,21 +156,9 @@ class Take:
         return target
 
     # -- what it holds -----------------------------------------------------------
-    def __len__(self) -> int:
-        return int(self.times.shape[0])
-
     def __repr__(self) -> str:
         name = self.path.name if self.path else "<memory>"
         return f"Take({name}, {len(self)} samples, {self.duration:.3f} s, {len(self.events)} events)"
-
-    @property
-    def source(self) -> str:
-        return str(self.path) if self.path else "<take>"
-
-    @property
-    def duration(self) -> float:
-        """Seconds from the first to the last sample (0 for fewer than two)."""
-        return float(self.times[-1] - self.times[0]) if len(self) > 1 else 0.0
 
     @property
     def rate(self) -> float:
@@ -186,17 +175,16 @@ class Take:
         return device
 
     @property
-    def started(self) -> str | None:
-        started: str | None = self.header.get("started")
-        return started
+    def devlog(self) -> Path | None:
+        """The raw device log recorded beside the take (the first device's of a layered take; absolute when
+        the take has a path)."""
+        logs = self.devlogs
+        return logs[0] if logs else None
 
     @property
-    def devlog(self) -> Path | None:
-        """The raw device log recorded beside the take (absolute when the take has a path)."""
-        rel = self.header.get("devlog")
-        if not rel:
-            return None
-        return (self.path.parent / rel) if self.path else Path(rel)
+    def devlogs(self) -> list[Path]:
+        """Every raw device log recorded beside the take, one per device (a plain take: its one, if any)."""
+        return fmt.devlog_files(self.header, self.path)
 
     @property
     def rig(self) -> Rig | LayeredRig:
@@ -233,35 +221,7 @@ class Take:
             out.append((start, float(self.times[-1]) if len(self) else start))
         return out
 
-    def markers(self) -> list[Event]:
-        return [e for e in self.events if e.kind == "marker"]
-
     # -- sampling ----------------------------------------------------------------
-    def require_samples(self, n: int = 2, what: str = "export") -> None:
-        """Raise a clear :class:`PuppetError` if the take has fewer than ``n`` samples."""
-        if len(self) < n:
-            have = "no samples" if len(self) == 0 else f"only {len(self)} sample"
-            raise PuppetError(
-                f"{self.source}: cannot {what}: the take has {have} (record at least {n} samples)"
-            )
-        if n >= 2 and self.duration <= 0:
-            raise PuppetError(f"{self.source}: cannot {what}: all samples have the same time")
-
-    def frame_times(self, fps: float) -> np.ndarray:
-        """Times (seconds, take clock) of frames at ``fps`` from the first sample to the last."""
-        if not fps > 0:
-            raise PuppetError(f"fps must be positive, got {fps}")
-        if len(self) == 0:
-            return np.empty(0)
-        if not math.isfinite(fps):
-            raise PuppetError(f"fps must be a finite number, got {fps}")
-        n = int(math.floor(self.duration * fps + 1e-9)) + 1
-        if n > MAX_FRAMES:
-            raise PuppetError(f"{self.source}: {self.duration:g} s at {fps:g} fps is {n} frames, more than "
-                              f"{MAX_FRAMES} at once; use a lower fps")
-        frames: np.ndarray = self.times[0] + np.arange(n) / float(fps)
-        return frames
-
     def sample_at(self, times: ArrayLike) -> tuple[np.ndarray, np.ndarray | None]:
         """Handles (N, 3) and placements (N, 3) or None at arbitrary ``times`` (N,).
 
@@ -352,3 +312,4 @@ class Take:
     def walk_feet(self) -> tuple[str, str] | None:
         """The two feet of a walking take, or None for a take that does not walk."""
         return poses.walk_feet(self)
+

@@ -1,0 +1,207 @@
+"""Raw device logs beside a take: every raw chunk of a device, written on its own thread.
+
+A plain take has one device and one log (:class:`puppet.session.recorder.TakeRecorder`);
+a layered or scene take (:class:`puppet.session.layered.LayeredSession`,
+:class:`puppet.session.scene.SceneSession`) has one log per device the session opened
+(:class:`DeviceLogs`, named by :func:`puppet.takes.format.devlog_paths_for`). Each is a
+plain device log (:mod:`puppet.devices.devlog`), so ``replay:LOG`` replays it through the
+same parser, and ``puppet replay LOG… --rig RIG --record NEW`` makes the take again.
+
+Clocks. A take's clock starts at 0 when recording starts. For a live device that is
+the host's monotonic clock, and its log's clock starts when the log does (with a
+pre-roll, that many seconds before the take); a replayed device keeps its log's own
+clock in the new log. The log's header says where the take starts on the log's clock
+(``take_start``, seconds), so a replay of it puts every sample where it was:
+:func:`take_origin` is the device time of take time 0.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import queue
+import threading
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+#: The device-log header field saying where take time 0 is on the log's clock (seconds).
+TAKE_START = "take_start"
+
+
+class BackgroundLog:
+    """Hands raw chunks to a :class:`~puppet.devices.devlog.LogWriter` on its own thread.
+
+    Writing a record is a system call per chunk, and on a journalling file system a
+    ``write`` can stall for milliseconds while another file is ``fsync``-ed (the
+    take's flush). Queueing costs about a microsecond, so the sample path never
+    waits for the disk; the thread writes each chunk as soon as it is queued (a plain
+    log hands every record to the operating system at once), so a crash or ``kill -9``
+    loses at most the chunks of the last moment.
+    """
+
+    def __init__(self, writer):
+        self.writer = writer
+        self.error: Exception | None = None
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._run, name=f"devlog {writer.path.name}", daemon=True)
+        self._thread.start()
+
+    def write(self, chunk) -> None:
+        self._queue.put(chunk)
+
+    def _run(self) -> None:
+        while True:
+            chunk = self._queue.get()
+            if chunk is None:
+                return
+            if self.error is not None:
+                continue
+            try:
+                self.writer.write(chunk)
+            except (OSError, ValueError) as err:
+                self.error = err
+
+    def close(self) -> None:
+        """Write what is queued, then close the log (raises the first write error, if any)."""
+        self._queue.put(None)
+        self._thread.join()
+        self.writer.close()
+        if self.error is not None:
+            raise self.error
+
+
+def take_origin(device, preroll: float, host_start: float, last_t: float | None) -> float:
+    """The device time of take time 0 for ``device``, a recording starting ``preroll`` s after ``host_start``.
+
+    A live device's samples are stamped on the host's monotonic clock: ``host_start +
+    preroll``. A replayed log keeps its own clock: where its header says the take it was
+    recorded beside started (``take_start``), when nothing of it has been read yet (a
+    replay re-making that take); otherwise ``preroll`` s after its last sample read
+    (``last_t``), or after its start.
+    """
+    if not device.transport.finite:
+        return host_start + preroll
+    header = device.transport.header or {}
+    start = header.get(TAKE_START)
+    if last_t is None and isinstance(start, (int, float)) and not isinstance(start, bool):
+        return float(start)
+    return (last_t or 0.0) + preroll
+
+
+@dataclass
+class _Log:
+    path: Path
+    spec: str
+    take_start: float
+    background: BackgroundLog | None
+    error: str | None = None
+    reported: bool = False
+
+
+class DeviceLogs:
+    """One raw device log per device of a layered or scene session, beside its take.
+
+    Parameters
+    ----------
+    take_path : Path
+        The take; the logs are :func:`~puppet.takes.format.devlog_paths_for` it.
+    devices : sequence of Device
+        The session's devices, in ``--device`` order.
+    origins : sequence of float
+        Each device's time of take time 0 (:func:`take_origin`).
+    preroll : float
+        Seconds the logs of live devices start before the take.
+    notify : callable
+        ``notify(text)`` for a log that cannot be opened or written (the take goes on
+        without it: the take matters more than its raw log).
+    extra : sequence of dict, optional
+        Per device, more header fields for its log (a scene's: the ``character`` it drives).
+
+    Made, it names the logs (:meth:`header`) and refuses, with a
+    :class:`~puppet.errors.PuppetError`, a log that exists already (device logs are
+    never overwritten); :meth:`open` starts writing them.
+    """
+
+    def __init__(self, take_path: Path, devices: Sequence, origins: Sequence[float], preroll: float,
+                 notify: Callable[[str], None], extra: Sequence[dict[str, Any]] | None = None):
+        from ..errors import PuppetError
+        from ..takes.format import devlog_paths_for
+
+        self.take_path = Path(take_path)
+        self.notify = notify
+        self.devices = list(devices)
+        self.logs: list[_Log] = []
+        self._t0: list[float] = []
+        self._extra = list(extra) if extra is not None else [{} for _ in self.devices]
+        paths = devlog_paths_for(take_path, len(self.devices)) if self.devices else []
+        for device, path, origin in zip(self.devices, paths, origins):
+            if path.exists():
+                raise PuppetError(f"{path}: a device log already exists there; choose another take name "
+                                  "(device logs are never overwritten)")
+            t0 = origin - preroll if not device.transport.finite else 0.0  # a replay keeps its log's own clock
+            self._t0.append(t0)
+            self.logs.append(_Log(path, device.info.spec, round(origin - t0, 6), None))
+
+    def open(self) -> DeviceLogs:
+        """Start every log (its header now; its chunks as they come). One that cannot be made is a notice."""
+        from ..devices import devlog
+
+        for device, log, t0, extra in zip(self.devices, self.logs, self._t0, self._extra):
+            try:
+                header = devlog.header_for(device, **extra, **{TAKE_START: log.take_start})
+                writer = devlog.LogWriter(log.path, header, sidecar=device.info.kind == "depthcam", t0=t0)
+                log.background = BackgroundLog(writer)
+            except (OSError, ValueError) as err:
+                log.error = f"{log.path}: cannot record the device log ({reason(err)}); recording the take without it"
+                log.reported = True
+                self.notify(log.error)
+        return self
+
+    def write(self, d: int, chunk) -> None:
+        """Device ``d``'s raw chunk (from its raw listener): queued for its log's thread."""
+        background = self.logs[d].background
+        if background is not None:
+            background.write(chunk)
+
+    def check(self) -> None:
+        """Report a log that stopped writing (a full disk), once."""
+        for log in self.logs:
+            if log.background is not None and log.background.error is not None and not log.reported:
+                log.reported = True
+                log.error = (f"{log.path}: cannot write the device log ({reason(log.background.error)}); "
+                             "the take goes on without it")
+                self.notify(log.error)
+
+    def header(self) -> list[dict[str, Any]]:
+        """The take header's ``devlogs``: each log's file (relative to the take), device and ``take_start``."""
+        return [{"file": self.file_of(d), "device": log.spec, TAKE_START: log.take_start}
+                for d, log in enumerate(self.logs)]
+
+    def file_of(self, d: int) -> str:
+        """Device ``d``'s log file, relative to the take's folder (as the take's header names it)."""
+        return Path(os.path.relpath(self.logs[d].path.absolute(), self.take_path.absolute().parent)).as_posix()
+
+    def close(self) -> None:
+        """Write what is queued and close every log (a failure is a notice, never raised)."""
+        self.check()
+        for log in self.logs:
+            background, log.background = log.background, None
+            if background is None:
+                continue
+            try:
+                background.close()
+            except (OSError, ValueError) as err:
+                if not log.reported:
+                    log.reported = True
+                    self.notify(f"{log.path}: cannot finish the device log ({reason(err)})")
+
+
+def reason(err: Exception) -> str:
+    """What went wrong, in a few words (``disk full`` for ENOSPC)."""
+    if isinstance(err, OSError):
+        if err.errno == errno.ENOSPC:
+            return "disk full"
+        return err.strerror or str(err)
+    return str(err)
