@@ -262,23 +262,29 @@ def _cut_header(path: Path) -> str:
     take's log with the rig; the logs of a layered or scene take (their headers say
     where the take started, ``take_start``) into the layered rig or the scene.
     """
-    from ..devices.devlog import LogReader
     from .format import devlogs_beside
 
     text = "the take looks cut off inside its header line, which holds the rig: it cannot be repaired"
     logs = devlogs_beside(path)
     if not logs:
         return text
-    try:
-        tracks = any("take_start" in LogReader(p).header for p in logs)
-    except FileFormatError:
-        tracks = len(logs) > 1
+    tracks = len(logs) > 1 or "take_start" in _first_line(logs[0])
     names = " ".join(str(p) for p in logs)
     if not tracks:
         return text + f"; make it again from its device log: puppet replay {names} --speed 0 --headless --record NEW"
     return (text + f"; make it again from its device log{'s' if len(logs) > 1 else ''}: puppet replay {names} "
             "--rig RIG --speed 0 --headless --record NEW (RIG: the layered rig it was recorded with; a scene "
             "take: --scene SCENE instead of --rig)")
+
+
+def _first_line(path: Path) -> dict[str, Any]:
+    """The JSON object on a file's first line ({} when there is none): a device log's header, for its fields."""
+    try:
+        with open(path, "rb") as f:
+            head = parse_json(f.readline(1 << 20))
+    except (OSError, ValueError, UnicodeDecodeError):
+        return {}
+    return head if isinstance(head, dict) else {}
 
 
 def parse_header(path: Path, line: bytes) -> dict[str, Any]:
