@@ -232,3 +232,25 @@ def test_several_files_to_replay_are_device_logs(tmp_path):
     res = subprocess.run([sys.executable, "-m", "puppet", "replay", str(take), str(take), "--headless"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "plays back alone" in res.stderr
+
+
+def test_a_scene_take_cut_and_damaged_is_repaired_track_by_track(tmp_path):
+    from puppet.scene import Scene
+    from puppet.takes import repair
+    from puppet.takes.scene import SceneTake
+    from scene.scenehelp import make_duet, scene_take
+
+    take = scene_take(Scene.load(make_duet(tmp_path)))
+    path = take.save(tmp_path / "duet.take.jsonl")
+    lines = path.read_bytes().split(b"\n")
+    damaged = b"\n".join(lines[:20] + [b'{"t": 0.1, "track": 1, "hand'] + lines[20:])
+    path.write_bytes(damaged[:-30])  # a damaged line in the middle, the last line cut
+    with pytest.raises(FileFormatError, match=r"duet\.take\.jsonl:21: .*take repair"):
+        SceneTake.load(path)
+    report = repair(path)
+    assert report.changed and report.truncated and [n for n, _ in report.dropped_lines] == [21]
+    assert [name for name, _ in report.tracks] == ["alice/main", "bob/main"]
+    back = SceneTake.load(path)
+    assert not back.truncated and back.driven() == ["alice", "bob"]
+    n = sum(len(t.times) for t in take.tracks)
+    assert sum(len(t.times) for t in back.tracks) == n - 1  # only the cut sample is gone

@@ -5,41 +5,29 @@ from __future__ import annotations
 import json
 
 from ..errors import PuppetError
+from .actions import action, group
 
 
 def register(sub) -> None:
-    p = sub.add_parser("rig", help="list, inspect, check and evaluate rigs",
-                       description="Rigs are built-in names (see 'puppet rig list') or rig files (.json).")
-    rs = p.add_subparsers(dest="rig_command", metavar="ACTION", required=True)
+    rs = group(sub, "rig", "list, inspect, check and evaluate rigs",
+               "Rigs are built-in names (see 'puppet rig list') or rig files (.json).")
+    action(rs, "list", cmd_list, "built-in characters and rigs")
+    action(rs, "info", cmd_info, "keys, settings and character of a rig", "RIG")
+    action(rs, "check", cmd_check, "validate a rig file (exit 0 if good, 2 with the problem if not)", "RIG")
 
-    q = rs.add_parser("list", help="built-in characters and rigs")
-    q.set_defaults(func=cmd_list)
-
-    q = rs.add_parser("info", help="keys, settings and character of a rig")
-    q.add_argument("rig", metavar="RIG")
-    q.set_defaults(func=cmd_info)
-
-    q = rs.add_parser("check", help="validate a rig file (exit 0 if good, 2 with the problem if not)")
-    q.add_argument("rig", metavar="RIG")
-    q.set_defaults(func=cmd_check)
-
-    q = rs.add_parser("pose", help="the pose at a handle position, as JSON")
-    q.add_argument("rig", metavar="RIG")
+    q = action(rs, "pose", cmd_pose, "the pose at a handle position, as JSON", "RIG")
     q.add_argument("--handle", required=True, metavar="X,Y,Z", type=parse_xyz, help="handle position, metres")
     q.add_argument("--degrees", action="store_true", help="joint rotations as ZXY Euler angles in degrees")
-    q.set_defaults(func=cmd_pose)
 
-    q = rs.add_parser("new", help="write an empty rig for a character")
+    q = action(rs, "new", cmd_new, "write an empty rig for a character")
     q.add_argument("character", help="built-in character name or a character file (.glb .gltf .vrm .bvh .json; "
                    "import options after '?', e.g. hero.glb?skin=1, mocap.bvh?scale=0.01)")
     q.add_argument("--out", required=True, help="rig file to write")
-    q.set_defaults(func=cmd_new)
 
-    q = rs.add_parser("retarget", help="move a rig's keys onto another character (humanoid maps or --map)",
-                      description="Every key keeps its handle (scaled by the characters' leg lengths) and its "
-                      "pose, bone by bone, measured from each character's own rest; prints the median and worst "
-                      "angle between the source's and the new rig's bone directions.")
-    q.add_argument("rig", metavar="RIG")
+    q = action(rs, "retarget", cmd_retarget, "move a rig's keys onto another character (humanoid maps or --map)",
+               "RIG", description="Every key keeps its handle (scaled by the characters' leg lengths) and its "
+               "pose, bone by bone, measured from each character's own rest; prints the median and worst "
+               "angle between the source's and the new rig's bone directions.")
     q.add_argument("--to", required=True, metavar="CHARACTER", help="the target: built-in name or character file")
     q.add_argument("--out", required=True, help="rig file to write")
     q.add_argument("--map", metavar="FILE", help="joint map (puppet-joint-map: source joint → target joint) "
@@ -47,7 +35,6 @@ def register(sub) -> None:
     q.add_argument("--humanoid", metavar="FILE", help="the target's humanoid map file (*.humanoid.json; default: "
                    "its own, one beside its file, or one guessed from its joint names)")
     q.add_argument("--no-scale", action="store_true", help="keep the handle positions as they are")
-    q.set_defaults(func=cmd_retarget)
 
 
 def parse_xyz(text: str):

@@ -11,32 +11,23 @@ import math
 from pathlib import Path
 
 from ..errors import PuppetError
+from .actions import action, group
 from .tracks import devlog_lines, devlogs_summary, track_summary, track_text
 
 
 def register(sub) -> None:
-    p = sub.add_parser("scene", help="make, check and inspect scenes (several characters in one space)",
-                       description="A scene (NAME.scene.json) places several rigs in one space, each under a "
-                                   "name with its own ground placement; puppet edit, live --scene, render and "
-                                   "export take it.")
-    ss = p.add_subparsers(dest="scene_command", metavar="ACTION", required=True)
-
-    q = ss.add_parser("new", help="write a scene file from characters given on the command line")
+    ss = group(sub, "scene", "make, check and inspect scenes (several characters in one space)",
+               "A scene (NAME.scene.json) places several rigs in one space, each under a name with its own ground "
+               "placement; puppet edit, live --scene, render and export take it.")
+    q = action(ss, "new", cmd_new, "write a scene file from characters given on the command line")
     q.add_argument("out", metavar="SCENE", help="the scene file to write (NAME.scene.json)")
     q.add_argument("--character", action="append", required=True, metavar="NAME=RIG[@X,Z[,HEADING]]",
                    help="a character: its name, its rig (built-in name or rig file) and where it stands "
                         "(metres on the ground; heading in degrees about +Y, 0 = facing +Z); repeat it")
     q.add_argument("--name", default="", help="the scene's name")
     q.add_argument("--force", action="store_true", help="replace SCENE if it exists")
-    q.set_defaults(func=cmd_new)
-
-    q = ss.add_parser("check", help="validate a scene file and every rig it names (exit 0 if good, 2 if not)")
-    q.add_argument("scene", metavar="SCENE")
-    q.set_defaults(func=cmd_check)
-
-    q = ss.add_parser("info", help="the characters of a scene: rig, placement, keys")
-    q.add_argument("scene", metavar="SCENE")
-    q.set_defaults(func=cmd_info)
+    action(ss, "check", cmd_check, "validate a scene file and every rig it names (exit 0 if good, 2 if not)", "SCENE")
+    action(ss, "info", cmd_info, "the characters of a scene: rig, placement, keys", "SCENE")
 
 
 def parse_character(text: str) -> tuple[str, str, tuple[float, float, float]]:

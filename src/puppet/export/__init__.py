@@ -84,17 +84,25 @@ def export(take, out_path, fps: float = 30, rig=None, progress: Callable[[int, i
     out_path = Path(out_path)
     name = writer_for(out_path)
     module = importlib.import_module(f".{name}", __name__)
-    if name == "plot":
-        take.require_samples(1, "plot")
-    else:
-        take.require_samples(2, f"export {out_path.name}")
+    check_export(take, out_path, fps, samples=1 if name == "plot" else 2)
+    module.write(take, out_path, fps=fps, rig=rig, progress=progress, **options)
+    return out_path
+
+
+def check_export(take, out_path: Path, fps: float, samples: int = 2) -> None:
+    """Raise :class:`PuppetError` before writing: ``take`` (a Take or SceneTake) has fewer than ``samples``
+    samples, ``fps`` is not a number > 0 and ≤ 1000, or ``out_path``'s folder does not exist."""
+    take.require_samples(samples, "plot" if samples == 1 else f"export {out_path.name}")
     if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not 0 < fps <= 1000:
         raise PuppetError(f"--fps must be > 0 and ≤ 1000 frames per second, got {fps}")
     parent = out_path.absolute().parent
     if not parent.is_dir():
         raise PuppetError(f"{out_path}: folder {parent} does not exist")
-    module.write(take, out_path, fps=fps, rig=rig, progress=progress, **options)
-    return out_path
+
+
+def take_name(take) -> str:
+    """The name an export gives a take's animation: its file's name up to the first dot (``take`` in memory)."""
+    return take.path.name.split(".")[0] if take.path else "take"
 
 
 @contextlib.contextmanager

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..glb import glb_bytes
-from . import atomic_output
+from . import atomic_output, take_name
 from .frames import Frames
 
 # glTF enums.
@@ -50,7 +50,7 @@ def write(take, path, fps: float = 30, rig=None, progress=None, detail: int = 16
         raise TypeError(f"glTF export takes no options {sorted(options)}")
     path = Path(path)
     frames = Frames(take, fps, rig, progress=progress, poses=poses)
-    name = take.path.name.split(".")[0] if take.path else "take"
+    name = take_name(take)
     from . import gltf_onto
 
     if gltf_onto.can_export(frames.skeleton):
@@ -60,6 +60,12 @@ def write(take, path, fps: float = 30, rig=None, progress=None, detail: int = 16
             Path(tmp).write_bytes(data)
         return path
     doc, blob = build(frames, detail=detail, name=name)
+    return write_document(path, doc, blob)
+
+
+def write_document(path: Path, doc: dict, blob: bytes) -> Path:
+    """Write a glTF document and its binary buffer to ``path``, atomically: a ``.glb`` container, or for
+    ``.gltf`` JSON with the buffer embedded as a base64 data URI."""
     if path.suffix.lower() == ".glb":
         data = glb_bytes(doc, blob)
     else:

@@ -19,17 +19,14 @@ part of the take is a take of its own rig, :meth:`SceneTake.actor_take`).
 
 from __future__ import annotations
 
-import base64
 import io
-import json
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import PuppetError
-from ..glb import glb_bytes
-from . import atomic_output, writer_for
+from . import atomic_output, check_export, take_name, writer_for
 from .frames import EULER_ORDER, Frames
 
 #: What a scene take exports to (the plot shows one character's keys: not for scenes).
@@ -52,20 +49,13 @@ def character_frames(scene_take, name: str, fps: float, progress=None) -> Frames
 def export_scene(scene_take, out_path, fps: float = 30, progress: Callable[[int, int], None] | None = None,
                  **options) -> list[Path]:
     """Write ``scene_take`` to ``out_path`` in the format its suffix names; returns the files written."""
-    import numbers
-
     out_path = Path(out_path)
     kind = writer_for(out_path)
     suffix = out_path.suffix.lower()
     if suffix not in SCENE_SUFFIXES:
         raise PuppetError(f"{out_path}: a scene take exports to {', '.join(SCENE_SUFFIXES)} "
                           f"(the plot shows one character: export that character's part, or plot another take)")
-    scene_take.require_samples(2, f"export {out_path.name}")
-    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not 0 < fps <= 1000:
-        raise PuppetError(f"--fps must be > 0 and ≤ 1000 frames per second, got {fps}")
-    parent = out_path.absolute().parent
-    if not parent.is_dir():
-        raise PuppetError(f"{out_path}: folder {parent} does not exist")
+    check_export(scene_take, out_path, fps)
     if kind in ("bvh", "vrma"):
         import importlib
 
@@ -96,16 +86,8 @@ def write_gltf(scene_take, path: Path, fps: float, detail: int = 16) -> Path:
         else:
             doc, blob = gltf.build(frames, detail=detail, name=name)
         parts.append((name, doc, blob))
-    take_name = scene_take.path.name.split(".")[0] if scene_take.path else "take"
-    doc, blob = merge(parts, name=take_name, generator=f"puppet {__version__}")
-    if path.suffix.lower() == ".glb":
-        data = glb_bytes(doc, blob)
-    else:
-        doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
-        data = (json.dumps(doc, indent=1) + "\n").encode()
-    with atomic_output(path) as tmp:
-        Path(tmp).write_bytes(data)
-    return path
+    doc, blob = merge(parts, name=take_name(scene_take), generator=f"puppet {__version__}")
+    return gltf.write_document(path, doc, blob)
 
 
 def csv_columns(joints: list[str]) -> list[str]:

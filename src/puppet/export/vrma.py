@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..glb import glb_bytes
-from . import atomic_output
+from . import atomic_output, take_name
 from .frames import Frames
 from .gltf import _Buffer
 
@@ -106,8 +106,7 @@ def write(take, path, fps: float = 30, rig=None, progress=None, poses=None, **op
         raise TypeError(f"VRMA export takes no options {sorted(options)}")
     path = Path(path)
     frames = Frames(take, fps, rig, progress=progress, poses=poses)
-    name = take.path.name.split(".")[0] if take.path else "take"
-    doc, blob = build(frames, name=name)
+    doc, blob = build(frames, name=take_name(take))
     with atomic_output(path) as tmp:
         Path(tmp).write_bytes(glb_bytes(doc, blob))
     return path

@@ -323,14 +323,19 @@ def stance_record(tr: Track, track: int, t: float, mirror: bool) -> dict[str, An
             "mirror": bool(mirror)}
 
 
-def is_layered(path: PathLike) -> bool:
-    """Whether the take at ``path`` is a layered (version 2) take, from its first line."""
+def take_version(path: PathLike) -> object:
+    """The ``version`` on the first line of the take at ``path`` (None: not a readable take)."""
     try:
         with open(path, "rb") as f:
             head = parse_json(f.readline(1 << 24))
     except (OSError, ValueError):
-        return False
-    return isinstance(head, dict) and head.get("format") == fmt.FORMAT and head.get("version") == LAYERED_VERSION
+        return None
+    return head.get("version") if isinstance(head, dict) and head.get("format") == fmt.FORMAT else None
+
+
+def is_layered(path: PathLike) -> bool:
+    """Whether the take at ``path`` is a layered (version 2) take, from its first line."""
+    return take_version(path) == LAYERED_VERSION
 
 
 def parse(path: PathLike) -> tuple[dict[str, Any], LayeredRig, list[Track], list[Event], bool]:
@@ -361,14 +366,20 @@ def _layered_specs(head: dict[str, Any], path: Path) -> tuple[LayeredRig, list[d
     from ..layers import LayeredRig
 
     rig = LayeredRig.from_dict(head.get("rig"), f"{path}:1: rig")
-    specs = head.get("tracks")
-    if not isinstance(specs, list) or not specs:
-        raise FileFormatError(path, "must list one track per layer", "tracks", line=1)
+    specs = track_entries(head, path, "layer")
     for i, spec in enumerate(specs):
         if not isinstance(spec, dict) or spec.get("layer") not in rig.names:
             raise FileFormatError(path, f"must name a layer of the rig ({', '.join(rig.names)})",
                                   f"tracks[{i}].layer", line=1)
     return rig, specs
+
+
+def track_entries(head: dict[str, Any], path: Path, what: str) -> list[Any]:
+    """The header's ``tracks`` list (one per ``what``), or a FileFormatError if it is none or empty."""
+    specs = head.get("tracks")
+    if not isinstance(specs, list) or not specs:
+        raise FileFormatError(path, f"must list one track per {what}", "tracks", line=1)
+    return specs
 
 
 def parse_tracks(path: Path, lenient: bool,

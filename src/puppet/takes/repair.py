@@ -30,7 +30,7 @@ class RepairReport:
     dropped_lines: tuple[tuple[int, str], ...]  # (line number, problem) of damaged lines removed
     truncated: bool  # a partial last line was removed
     backup: Path | None  # the original, kept beside the take
-    tracks: tuple[tuple[str, int], ...] = ()  # a layered take's (layer, samples kept) per track
+    tracks: tuple[tuple[str, int], ...] = ()  # a layered take's (layer, samples kept) per track (a scene's: NAME/LAYER)
 
     def summary(self) -> str:
         kept = f"{self.samples} samples"
@@ -61,7 +61,7 @@ def repair(path: PathLike) -> RepairReport:
     if layered.is_layered(take) or scene.is_scene_take(take):  # tracks: each keeps every good sample
         lp = (layered.repair_lines if layered.is_layered(take) else scene.repair_lines)(take)
         samples, events = sum(len(t.times) for t in lp.tracks), len(lp.events)
-        tracks = tuple((t.layer, len(t.times)) for t in lp.tracks)
+        tracks = tuple((f"{t.character}/{t.layer}" if t.character else t.layer, len(t.times)) for t in lp.tracks)
         truncated, bad_lines, good_lines = lp.truncated, lp.bad_lines, lp.good_lines
     else:
         p = reader.parse(take, lenient=True)

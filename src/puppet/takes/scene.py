@@ -35,24 +35,29 @@ from ..engine.placement import place_root
 from ..engine.skeleton import Pose
 from ..errors import FileFormatError
 from ..scene import Scene
-from ..schema import parse_json
 from . import format as fmt
 from .format import SCENE_VERSION, Event
-from .layered import Parsed, Track, TrackTakeWriter, combined_times, parse_tracks, track_header, write_lines
+from .layered import (
+    Parsed,
+    Track,
+    TrackTakeWriter,
+    combined_times,
+    parse_tracks,
+    take_version,
+    track_entries,
+    track_header,
+    write_lines,
+)
 from .timeline import Timeline
 
 if TYPE_CHECKING:
     from ..atomic import PathLike
     from .take import Take
 
+
 def is_scene_take(path: PathLike) -> bool:
     """Whether the take at ``path`` is a scene (version 3) take, from its first line."""
-    try:
-        with open(path, "rb") as f:
-            head = parse_json(f.readline(1 << 24))
-    except (OSError, ValueError):
-        return False
-    return isinstance(head, dict) and head.get("format") == fmt.FORMAT and head.get("version") == SCENE_VERSION
+    return take_version(path) == SCENE_VERSION
 
 
 class SceneTake(Timeline):
@@ -186,9 +191,7 @@ def _scene_specs(head: dict[str, Any], path: Path) -> tuple[Scene, list[dict[str
     if head.get("version") != SCENE_VERSION:
         raise FileFormatError(path, f"not a scene take (version must be {SCENE_VERSION})", "version", line=1)
     scene = Scene.from_dict(head.get("scene"), f"{path}:1: scene")
-    specs = head.get("tracks")
-    if not isinstance(specs, list) or not specs:
-        raise FileFormatError(path, "must list one track per character layer", "tracks", line=1)
+    specs = track_entries(head, path, "character layer")
     for i, spec in enumerate(specs):
         if not isinstance(spec, dict) or spec.get("character") not in scene.names:
             raise FileFormatError(path, f"must name a character of the scene ({', '.join(scene.names)})",
