@@ -282,6 +282,15 @@ class LayeredRig:
         self._append(layer)
         self._layers.insert(int(index), self._layers.pop())
 
+    def move_layer(self, name: str, index: int) -> None:
+        """Put layer ``name`` at ``index`` (0 = lowest; the layers above override it), the others in order."""
+        layer = self.layer(name)
+        if not 0 <= int(index) < len(self._layers):
+            raise LayerError(f"layer {name!r}: place {index} is outside the list (0 to {len(self._layers) - 1})")
+        self._layers.remove(layer)
+        self._layers.insert(int(index), layer)
+        self._structure += 1
+
     def active(self) -> list[Layer]:
         """The layers that contribute now (solo, else every unmuted one), lowest first."""
         if self._solo is not None:
@@ -331,6 +340,12 @@ class LayeredRig:
             return [arr] * len(layers)  # one handle for every layer
         index = {x.name: i for i, x in enumerate(self._layers)}
         return [arr[index[x.name]] for x in layers]
+
+    @property
+    def revision(self) -> tuple[int, tuple[int, ...]]:
+        """Changes whenever what :meth:`poses_at` gives can: any layer's keys, settings, mask, mode,
+        mute or walk, solo, and the layer list and its order (for caches of evaluated takes)."""
+        return self._signature(), tuple(id(x) for x in self._layers)
 
     def _signature(self) -> int:
         # Revisions and epochs only grow, so their sum changes whenever any of them does.
@@ -518,8 +533,8 @@ class LayeredRig:
             at += 1
             if len(rig) == 0:
                 continue
-            pose = rig.poses_at(x)
-            self._compose_into(layer, pose.root, pose.rotations[:, idx], root, rot)
+            r, sub = rig.masked_poses_at(x)  # the masked joints only: no full pose per layer
+            self._compose_into(layer, r, sub, root, rot)
         return Pose(root, rot)
 
     def _compose_into(self, layer: Layer, r, sub, root, rot) -> None:
