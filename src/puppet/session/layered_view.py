@@ -291,14 +291,14 @@ class LayeredPlayback(Playback, Passes):
                 h = s.handles[i] if i < len(s.handles) else np.zeros(3)
                 playback[x.name] = Track(x.name, np.zeros(1), np.asarray(h, dtype=np.float64).reshape(1, 3),
                                          x.source)
+        path = free_take_path(self.take_path)  # names never reused (nor any device log's)
         with self.lock:
             s.rebind(playback)
-            # Written as it is recorded, with every device's raw log beside it (names never reused).
-            s.start_pass(layers, preroll=self.preroll, count_in=COUNT_IN, path=free_take_path(self.take_path),
-                         over=self.over_take)
+            # Written as it is recorded, with every device's raw log beside it.
+            s.start_pass(layers, preroll=self.preroll, count_in=COUNT_IN, path=path, over=self.over_take)
         self.state = "recording"
         if self.output is not None:
-            self.output.event("record_start", str(next_free_path(self.take_path)))
+            self.output.event("record_start", str(path))
 
     def stop(self) -> None:
         s = self.session
