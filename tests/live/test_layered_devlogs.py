@@ -36,10 +36,14 @@ def _same_tracks(a, b, prefix=False):
 
 
 def _same_poses(a, b):
-    """``b``'s tracks give ``a``'s composited poses at ``a``'s sample times."""
+    """``b``'s tracks give ``a``'s composited poses at ``a``'s sample times.
+
+    (Equal to 1e-5: the tracks' times agree to the microsecond the files keep, so a layer's handle interpolated
+    between its samples at another layer's sample time can differ by a microsecond's motion.)
+    """
     want = a.poses().rotations
     got = evaluate(a.rig, b.tracks, a.times).rotations
-    np.testing.assert_allclose(got, want, atol=1e-12)
+    np.testing.assert_allclose(got, want, atol=1e-5)
 
 
 def test_a_two_station_first_pass_keeps_its_device_log_and_replays_to_the_same_poses(sims, tmp_path,

@@ -72,14 +72,15 @@ class BackgroundLog:
             raise self.error
 
 
-def take_origin(device, preroll: float, host_start: float, last_t: float | None) -> float:
+def take_origin(device, preroll: float, host_start: float, last_t: float | None) -> float | None:
     """The device time of take time 0 for ``device``, a recording starting ``preroll`` s after ``host_start``.
 
     A live device's samples are stamped on the host's monotonic clock: ``host_start +
     preroll``. A replayed log keeps its own clock: where its header says the take it was
     recorded beside started (``take_start``), when nothing of it has been read yet (a
     replay re-making that take); otherwise ``preroll`` s after its last sample read
-    (``last_t``), or after its start.
+    (``last_t``). None: ``preroll`` s after its first chunk, not yet come (a device
+    with a clock of its own, nothing read yet), as a plain take starts at its first sample.
     """
     if not device.transport.finite:
         return host_start + preroll
@@ -87,7 +88,7 @@ def take_origin(device, preroll: float, host_start: float, last_t: float | None)
     start = header.get(TAKE_START)
     if last_t is None and isinstance(start, (int, float)) and not isinstance(start, bool):
         return float(start)
-    return (last_t or 0.0) + preroll
+    return None if last_t is None else last_t + preroll
 
 
 @dataclass
@@ -109,8 +110,9 @@ class DeviceLogs:
         The take; the logs are :func:`~puppet.takes.format.devlog_paths_for` it.
     devices : sequence of Device
         The session's devices, in ``--device`` order.
-    origins : sequence of float
-        Each device's time of take time 0 (:func:`take_origin`).
+    origins : sequence of float or None
+        Each device's time of take time 0 (:func:`take_origin`; None: ``preroll`` s after its
+        first chunk, which is then its log's t = 0).
     preroll : float
         Seconds the logs of live devices start before the take.
     notify : callable
@@ -124,7 +126,7 @@ class DeviceLogs:
     never overwritten); :meth:`open` starts writing them.
     """
 
-    def __init__(self, take_path: Path, devices: Sequence, origins: Sequence[float], preroll: float,
+    def __init__(self, take_path: Path, devices: Sequence, origins: Sequence[float | None], preroll: float,
                  notify: Callable[[str], None], extra: Sequence[dict[str, Any]] | None = None):
         from ..errors import PuppetError
         from ..takes.format import devlog_paths_for
@@ -133,16 +135,20 @@ class DeviceLogs:
         self.notify = notify
         self.devices = list(devices)
         self.logs: list[_Log] = []
-        self._t0: list[float] = []
+        self._t0: list[float | None] = []
         self._extra = list(extra) if extra is not None else [{} for _ in self.devices]
         paths = devlog_paths_for(take_path, len(self.devices)) if self.devices else []
         for device, path, origin in zip(self.devices, paths, origins):
             if path.exists():
                 raise PuppetError(f"{path}: a device log already exists there; choose another take name "
                                   "(device logs are never overwritten)")
-            t0 = origin - preroll if not device.transport.finite else 0.0  # a replay keeps its log's own clock
+            if origin is None:  # the first chunk is t = 0 of the log, the take starts preroll s later
+                t0, take_start = None, preroll
+            else:  # a live device's log starts with the pre-roll; a replay keeps its log's own clock
+                t0 = origin - preroll if not device.transport.finite else 0.0
+                take_start = origin - t0
             self._t0.append(t0)
-            self.logs.append(_Log(path, device.info.spec, round(origin - t0, 6), None))
+            self.logs.append(_Log(path, device.info.spec, round(take_start, 6), None))
 
     def open(self) -> DeviceLogs:
         """Start every log (its header now; its chunks as they come). One that cannot be made is a notice."""

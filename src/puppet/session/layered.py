@@ -169,7 +169,8 @@ class LayeredSession:
         #: per device: the time of its last sample (its own clock: the host's, or a replayed log's)
         self.last_t: list[float | None] = [None] * len(self.devices)
         #: per device: its time of take time 0 while a pass is recorded (:func:`~.devlogs.take_origin`)
-        self._origin = [0.0] * len(self.devices)
+        self._origin: list[float | None] = [0.0] * len(self.devices)
+        self._preroll = 0.0
         #: per device: no sample is earlier than this on its clock (where its raw log starts, t = 0 of the log)
         self._floor = [-np.inf] * len(self.devices)
         self._devlogs: DeviceLogs | None = None
@@ -377,6 +378,9 @@ class LayeredSession:
 
     def _on_chunk(self, d: int, chunk) -> None:
         self._arrival[d] = time.perf_counter()
+        if self._origin[d] is None:  # a device with its own clock: the take starts preroll s after its first chunk
+            self._origin[d] = float(chunk.t) + self._preroll
+            self._floor[d] = float(chunk.t)
         if self._devlogs is not None:
             self._devlogs.write(d, chunk)
 
@@ -395,9 +399,10 @@ class LayeredSession:
     def _set_clock(self, preroll: float) -> None:
         """Each device's take clock for a recording starting ``preroll`` s from now (:meth:`take_time_of`)."""
         now = time.monotonic()
+        self._preroll = float(preroll)
         self._origin = [take_origin(device, preroll, now, self.last_t[d]) for d, device in enumerate(self.devices)]
         # A chunk a live transport stamped before its log opened is logged at the log's t = 0: so it is here.
-        self._floor = [o - preroll if not device.transport.finite else -np.inf
+        self._floor = [o - preroll if o is not None and not device.transport.finite else -np.inf
                        for o, device in zip(self._origin, self.devices)]
 
     def start_device_logs(self, logs: DeviceLogs) -> None:
@@ -414,7 +419,8 @@ class LayeredSession:
 
     def take_time_of(self, d: int, t: float) -> float:
         """Device ``d``'s time ``t`` (its sample's) on the take clock (seconds; negative before the take starts)."""
-        return max(t, self._floor[d]) - self._origin[d]
+        origin = self._origin[d]
+        return max(t, self._floor[d]) - (t if origin is None else origin)
 
     def _check_lost(self, d: int, device) -> None:
         errors = device.stats.errors
