@@ -789,10 +789,9 @@ def layered_output(output, rig: LayeredRig) -> Callable[[LayeredFrame], None]:
     monotonic clock (the devices' clocks differ), so rate caps and VMC's time run on one
     clock whichever device spoke.
     """
-    names = list(rig.names)
-    index = {name: i for i, name in enumerate(names)}
-
     def listener(frame: LayeredFrame) -> None:
-        output.frame(time.monotonic(), frame.handles[index.get(frame.layer, 0)], frame.pose, (names, frame.handles))
+        names = rig.names  # now: the viewer may have moved or renamed layers (frames come once they are bound)
+        i = names.index(frame.layer) if frame.layer in names else 0
+        output.frame(time.monotonic(), frame.handles[i], frame.pose, (names, frame.handles))
 
     return listener
