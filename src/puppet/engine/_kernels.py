@@ -452,6 +452,75 @@ def _fma_intrinsic(typingctx: Any, a: Any, b: Any, c: Any) -> tuple[Any, Callabl
 _fma = cast("Callable[[float, float, float], float]", intrinsic(_fma_intrinsic))
 
 
+#: Channels per register block of the lanes' product: BLOCK sums of LANES poses stay in
+#: vector registers while the coefficient rows stream past (6 × 8 doubles = 12 ymm of
+#: AVX2's 16, 6 zmm of AVX-512's 32; SSE2 spills some, and still gives the same results).
+BLOCK = 6
+
+
+def _lanes_product_intrinsic(typingctx: Any, vals: Any, basis: Any, coef: Any) -> Any:
+    """vals (k, LANES) = coefᵀ · basis (q, LANES), lanes as the vector dimension.
+
+    ``vals[c, l] = Σ_j basis[j, l] · coef[j, c]`` as one fused multiply-add per term in
+    row order from 0, the very chain of roundings :func:`_add_rows` gives a single query
+    (so a batch and single queries agree bit for bit). Emitted as LLVM vector IR
+    (``<LANES x double>``, ``llvm.fma``), which LLVM lowers to whatever the target has
+    (AVX2 ymm, AVX-512 zmm, SSE2 xmm pairs): the BLOCK running sums of a block of
+    channels live in registers (allocas promoted by LLVM), which loops over arrays could
+    not get (LLVM cannot prove the sums do not alias the coefficients). All three
+    arrays must be C-contiguous float64.
+    """
+    for a in (vals, basis, coef):
+        if not (isinstance(a, types.Array) and a.ndim == 2 and a.layout == "C" and a.dtype == types.float64):
+            return None
+    sig = types.void(vals, basis, coef)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        cg = cast(Any, cgutils)  # numba's code-generation helpers are untyped
+        double = llvmir.DoubleType()
+        vec = llvmir.VectorType(double, LANES)
+        i64 = llvmir.IntType(64)
+        fma = cg.get_or_insert_function(
+            builder.module, llvmir.FunctionType(vec, [vec] * 3), f"llvm.fma.v{LANES}f64")
+        out_a, basis_a, coef_a = (context.make_array(t)(context, builder, v) for t, v in zip(signature.args, args))
+        q, k = cg.unpack_tuple(builder, coef_a.shape, 2)
+        zero = llvmir.Constant(vec, None)
+        splat_mask = llvmir.Constant(llvmir.VectorType(llvmir.IntType(32), LANES), None)
+        undef = llvmir.Constant(vec, llvmir.Undefined)
+
+        def lanes_ptr(data: Any, row: Any) -> Any:
+            return builder.bitcast(builder.gep(data, [builder.mul(row, i64(LANES))]), vec.as_pointer())
+
+        def block(c0: Any, width: int) -> None:
+            accs = [cg.alloca_once(builder, vec) for _ in range(width)]
+            for acc in accs:
+                builder.store(zero, acc)
+            with cg.for_range(builder, q) as loop:
+                j = loop.index
+                b = builder.load(lanes_ptr(basis_a.data, j), align=8)
+                row = builder.gep(coef_a.data, [builder.add(builder.mul(j, k), c0)])
+                for i, acc in enumerate(accs):
+                    s = builder.load(builder.gep(row, [i64(i)]), align=8)
+                    splat = builder.shuffle_vector(builder.insert_element(undef, s, i64(0)), undef, splat_mask)
+                    builder.store(builder.call(fma, [b, splat, builder.load(acc)]), acc)
+            for i, acc in enumerate(accs):
+                builder.store(builder.load(acc), lanes_ptr(out_a.data, builder.add(c0, i64(i))), align=8)
+
+        full = builder.udiv(k, i64(BLOCK))
+        with cg.for_range(builder, full) as loop:
+            block(builder.mul(loop.index, i64(BLOCK)), BLOCK)
+        done = builder.mul(full, i64(BLOCK))
+        with cg.for_range(builder, builder.sub(k, done)) as loop:
+            block(builder.add(done, loop.index), 1)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+#: :func:`_lanes_product_intrinsic` as kernels call it: ``_lanes_product(vals, basis, coef)``.
+_lanes_product = cast("Callable[[Floats, Floats, Floats], None]", intrinsic(_lanes_product_intrinsic))
+
+
 @_jit
 def _basis_into(x: Floats, centers: Floats, mu: Floats, dirs: Floats, kernel: int, w: Floats) -> None:
     """The basis at handle ``x`` into ``w`` (n + 1 + r,): φ(‖x − c_j‖), then 1, then (x − μ)·U."""
@@ -539,16 +608,22 @@ def _interpolate_into(x: Floats, centers: Floats, mu: Floats, dirs: Floats, coef
 
 @_jit
 def _interpolate_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs: Floats, coef: Floats,
-                       kernel: int, vals: Floats, basis: Floats) -> None:
+                       kernel: int, vals: Floats, basis: Floats, lanes: Floats) -> None:
     """:func:`_interpolate_into` for the nl ≤ LANES handles xs[lo:lo + nl] at once.
 
-    ``vals`` (LANES, k) and ``basis`` (LANES, q) are filled per pose; idle lanes repeat
-    the last pose. Eight coefficient rows at a time serve all the lanes while they are
-    in the L1 cache (the single-pose product streams the whole matrix per pose).
+    Fills ``vals`` (k, LANES) with channel c of lane l at ``vals[c, l]`` (structure of
+    arrays: a joint's 9 channels are then exactly the orthonormalization's input rows).
+    ``basis`` (LANES, q) and ``lanes`` (q, LANES) are scratch for the basis values of
+    each pose and the same transposed; idle lanes repeat the last pose. The product
+    (:func:`_lanes_product`) rounds exactly as a single query's.
     """
+    q = coef.shape[0]
     for ln in range(LANES):
         _basis_into(xs[lo + min(ln, nl - 1)], centers, mu, dirs, kernel, basis[ln])
-    _product(vals, basis, coef, LANES)
+    for j in range(q):
+        for ln in range(LANES):
+            lanes[j, ln] = basis[ln, j]
+    _lanes_product(vals, lanes, coef)
 
 
 @_jit
@@ -607,22 +682,23 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
     """
     k = coef.shape[1]
     q = coef.shape[0]
-    vals = work[:k * LANES].reshape((LANES, k))
+    vals = work[:k * LANES].reshape((k, LANES))
     basis = work[k * LANES:(k + q) * LANES].reshape((LANES, q))
-    w = work[(k + q) * LANES:(k + q + LANE_ROWS) * LANES]
-    m33 = work[(k + q + LANE_ROWS) * LANES:(k + q + LANE_ROWS) * LANES + 9].reshape((3, 3))
-    _interpolate_lanes(xs, lo, nl, centers, mu, dirs, coef, kernel, vals, basis)
+    lanes = work[(k + q) * LANES:(k + 2 * q) * LANES].reshape((q, LANES))
+    w = work[(k + 2 * q) * LANES:(k + 2 * q + LANE_ROWS) * LANES]
+    m33 = work[(k + 2 * q + LANE_ROWS) * LANES:(k + 2 * q + LANE_ROWS) * LANES + 9].reshape((3, 3))
+    _interpolate_lanes(xs, lo, nl, centers, mu, dirs, coef, kernel, vals, basis, lanes)
     for ln in range(nl):
         for a in range(3):
-            root[at + ln, a] = vals[ln, a]
+            root[at + ln, a] = vals[a, ln]
     m = rot.shape[1]
     bad = 0
     if upto == 0:
         return bad
+    flat = work[:k * LANES]
     for j in range(m):
-        for e in range(9):
-            for ln in range(LANES):
-                w[e * LANES + ln] = vals[ln, 3 + 9 * j + e]
+        # The joint's 9 channels of every lane are one contiguous run of vals: the input rows.
+        w[:9 * LANES] = flat[(3 + 9 * j) * LANES:(12 + 9 * j) * LANES]
         counts[0] += orthonormalize_lanes(w, nl, method, m33)
         counts[2] += 1
         for ln in range(nl):
@@ -640,7 +716,7 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
 @_jit
 def lanes_work_size(k: int, q: int) -> int:
     """Floats of scratch :func:`_pose_lanes` needs for k channels and q basis rows."""
-    return (k + q + LANE_ROWS) * LANES + 9
+    return (k + 2 * q + LANE_ROWS) * LANES + 9
 
 
 # -- packed models ----------------------------------------------------------------------

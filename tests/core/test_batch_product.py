@@ -1,0 +1,60 @@
+"""The batch's interpolation product rounds exactly as a single query's.
+
+The batch multiplies LANES poses' basis values by the coefficient matrix with the
+lanes as the vector dimension and the running sums in vector registers
+(``_kernels._lanes_product``, explicit LLVM vector IR); a single query runs the
+same fused multiply-adds in the same row order over its one pose (``_kernels._product``).
+These tests hold the two to bit-for-bit equality for every shape the blocking has
+edges at, and both to a plain numpy product to 1e-12.
+"""
+
+import numba
+import numpy as np
+import pytest
+
+from puppet.engine import _kernels
+
+LANES = _kernels.LANES
+BLOCK = _kernels.BLOCK
+
+
+@numba.njit
+def lanes_product(basis_lanes, coef):
+    vals = np.empty((coef.shape[1], LANES))
+    _kernels._lanes_product(vals, basis_lanes, coef)
+    return vals
+
+
+@numba.njit
+def single_products(basis, coef):
+    out = np.empty((basis.shape[0], coef.shape[1]))
+    for ln in range(basis.shape[0]):
+        _kernels._product(out[ln:ln + 1], basis[ln:ln + 1], coef, 1)
+    return out
+
+
+@pytest.mark.parametrize("q", [1, 2, 7, 8, 9, 24, 33])
+@pytest.mark.parametrize("k", [1, BLOCK - 1, BLOCK, BLOCK + 1, 2 * BLOCK + 3, 273])
+def test_lanes_product_equals_the_single_product_exactly(rng, q, k):
+    # Magnitudes over many orders and both signs, so differently ordered or differently
+    # fused sums would round differently (and the test would see it).
+    basis = rng.normal(size=(LANES, q)) * 10.0 ** rng.uniform(-3, 3, size=(LANES, q))
+    coef = rng.normal(size=(q, k)) * 10.0 ** rng.uniform(-3, 3, size=(q, k))
+    basis[0, 0] = 0.0  # a zero term and an exact cancellation: signed zeros must agree too
+    coef[0, 0] = -1.0
+    vals = lanes_product(np.ascontiguousarray(basis.T), coef)
+    single = single_products(basis, coef)
+    np.testing.assert_array_equal(vals.T, single)
+    scale = np.abs(basis) @ np.abs(coef)
+    assert np.all(np.abs(vals.T - basis @ coef) <= 1e-12 * scale)
+
+
+def test_each_term_is_a_fused_multiply_add():
+    """a·b + sum rounded once per term: a product that a separate multiply would round shows it."""
+    a = 1.0 + 2.0 ** -30
+    basis = np.array([[1.0, a]] * LANES)
+    coef = np.array([[-(1.0 + 2.0 ** -29)], [a]])
+    # −(1 + 2⁻²⁹) + a·a is exactly 2⁻⁶⁰; with a·a rounded on its own first it would be 0.
+    vals = lanes_product(np.ascontiguousarray(basis.T), coef)
+    np.testing.assert_array_equal(vals, np.full((1, LANES), 2.0 ** -60))
+    np.testing.assert_array_equal(single_products(basis, coef), np.full((LANES, 1), 2.0 ** -60))
