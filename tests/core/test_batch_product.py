@@ -12,6 +12,7 @@ import numba
 import numpy as np
 import pytest
 
+from conftest import random_rotations
 from puppet.engine import _kernels
 
 LANES = _kernels.LANES
@@ -58,3 +59,43 @@ def test_each_term_is_a_fused_multiply_add():
     vals = lanes_product(np.ascontiguousarray(basis.T), coef)
     np.testing.assert_array_equal(vals, np.full((1, LANES), 2.0 ** -60))
     np.testing.assert_array_equal(single_products(basis, coef), np.full((LANES, 1), 2.0 ** -60))
+
+
+@numba.njit
+def fk_lanes(roots, rots, parents, offsets, nl, at, world):
+    m = rots.shape[1]
+    chain = np.empty(12 * m * LANES)
+    w = np.empty(_kernels.LANE_ROWS * LANES)
+    vals = np.empty((3, LANES))
+    for ln in range(LANES):
+        for a in range(3):
+            vals[a, ln] = roots[ln, a]
+    for j in range(m):
+        for ln in range(LANES):
+            for e in range(9):
+                w[_kernels._OUT + e * LANES + ln] = rots[ln, j, e // 3, e % 3]
+        _kernels._fk_lanes(chain, w, vals, offsets, j, parents[j], world, at, nl)
+
+
+@numba.njit
+def fk_single(roots, rots, parents, offsets):
+    world = np.empty((rots.shape[0], rots.shape[1], 4, 4))
+    for ln in range(rots.shape[0]):
+        _kernels._fk_into(roots[ln], rots[ln], parents, offsets, world[ln])
+    return world
+
+
+@pytest.mark.parametrize("nl", [1, 3, LANES])
+def test_forward_kinematics_across_lanes_equals_the_single_pose_one_exactly(rng, nl):
+    """Joint by joint across the lanes, then transposed into each pose's rows: the same
+    products and sums as one pose at a time, and only the nl poses asked for are written."""
+    m = 23
+    parents = np.array([-1] + [int(rng.integers(0, j)) for j in range(1, m)])
+    offsets = rng.normal(size=(m, 3))
+    rots = random_rotations(rng, (LANES, m)) * rng.uniform(0.5, 2.0, size=(LANES, m, 1, 1))  # not only rotations
+    roots = rng.normal(size=(LANES, 3)) * 100.0
+    world = np.full((LANES + 2, m, 4, 4), np.nan)
+    fk_lanes(roots, rots, parents, offsets, nl, 1, world)
+    want = fk_single(roots, rots, parents, offsets)
+    np.testing.assert_array_equal(world[1:1 + nl], want[:nl])
+    assert np.isnan(world[0]).all() and np.isnan(world[1 + nl:]).all()

@@ -13,6 +13,11 @@ The orthonormalization, the costly part, runs in SIMD lanes (see "the paper's
 orthonormalization in SIMD lanes" below): a batch puts the same joint of LANES
 consecutive poses side by side, a single query LANES joints of its pose. Batch and
 single queries give bit-identical results (tests/core/test_lanes.py).
+
+A batch keeps its LANES poses in lanes from end to end: the interpolation product
+(:func:`_lanes_product`) and the forward kinematics (:func:`_fk_lanes`) are written
+as LLVM vector IR over the lanes, doing the single query's multiply-adds, products
+and sums in its order (tests/core/test_batch_product.py holds them to it bit for bit).
 """
 
 from __future__ import annotations
@@ -521,6 +526,114 @@ def _lanes_product_intrinsic(typingctx: Any, vals: Any, basis: Any, coef: Any) -
 _lanes_product = cast("Callable[[Floats, Floats, Floats], None]", intrinsic(_lanes_product_intrinsic))
 
 
+def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: Any, j: Any, p: Any, world: Any,
+                        at: Any, nl: Any) -> Any:
+    """Joint j's world transform for the LANES poses of a block, across the lanes.
+
+    W_j = W_p · [R_j | t_j] (:func:`_fk_into`'s products and sums, in its order, so the
+    results are the same to the bit), with R_j the result rows of the lane scratch
+    ``w``, t_j = ``offsets[j]`` and W_p (parent ``p``; the root's translation is rows
+    0..2 of ``vals`` (k, LANES) when p < 0) the parent's rows in ``chain``
+    (m·12·LANES,: joint i's entry (a, b) of lane l at (12i + 4a + b)·LANES + l). Writes
+    joint j's rows there, and to ``world[at + l, j]`` (4×4) for lanes l < nl: each row
+    of four is transposed out of the lanes by shuffles and written as one vector.
+    All arrays C-contiguous float64; parents must come before their children.
+    """
+    arrays = ((chain, 1), (w, 1), (vals, 2), (offsets, 2), (world, 4))
+    for a, ndim in arrays:
+        if not (isinstance(a, types.Array) and a.ndim == ndim and a.layout == "C" and a.dtype == types.float64):
+            return None
+    sig = types.void(chain, w, vals, offsets, types.intp, types.intp, world, types.intp, types.intp)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        cg = cast(Any, cgutils)  # numba's code-generation helpers are untyped
+        double = llvmir.DoubleType()
+        vec = llvmir.VectorType(double, LANES)
+        row4 = llvmir.VectorType(double, 4)
+        i32 = llvmir.IntType(32)
+        i64 = llvmir.IntType(64)
+        chain_a, w_a, vals_a, off_a = (context.make_array(t)(context, builder, v)
+                                       for t, v in zip(signature.args[:4], args[:4]))
+        world_a = context.make_array(signature.args[6])(context, builder, args[6])
+        j_, p_, at_, nl_ = args[4], args[5], args[7], args[8]
+        m = cg.unpack_tuple(builder, world_a.shape, 4)[1]
+
+        def vptr(data: Any, index: Any) -> Any:
+            return builder.bitcast(builder.gep(data, [index]), vec.as_pointer())
+
+        def vload(data: Any, index: Any) -> Any:
+            return builder.load(vptr(data, index), align=8)
+
+        def chain_index(joint: Any, e: int) -> Any:
+            return builder.mul(builder.add(builder.mul(joint, i64(12)), i64(e)), i64(LANES))
+
+        def splat(x: Any) -> Any:
+            undef = llvmir.Constant(vec, llvmir.Undefined)
+            zeros = llvmir.Constant(llvmir.VectorType(i32, LANES), None)
+            return builder.shuffle_vector(builder.insert_element(undef, x, i32(0)), undef, zeros)
+
+        rot = [vload(w_a.data, i64(_OUT + e * LANES)) for e in range(9)]
+        rows = [cg.alloca_once(builder, vec) for _ in range(12)]  # W_j's entries (a, b), 4a + b
+        with builder.if_else(builder.icmp_signed("<", p_, i64(0))) as (root, child):
+            with root:
+                for a in range(3):
+                    for b in range(3):
+                        builder.store(rot[3 * a + b], rows[4 * a + b])
+                    builder.store(vload(vals_a.data, i64(a * LANES)), rows[4 * a + 3])
+            with child:
+                par = [vload(chain_a.data, chain_index(p_, e)) for e in range(12)]
+                t = [splat(builder.load(builder.gep(off_a.data, [builder.add(builder.mul(j_, i64(3)), i64(c))])))
+                     for c in range(3)]
+                for a in range(3):
+                    p0, p1, p2, p3 = par[4 * a:4 * a + 4]
+                    for b in range(3):
+                        v = builder.fadd(builder.fadd(builder.fmul(p0, rot[b]), builder.fmul(p1, rot[3 + b])),
+                                         builder.fmul(p2, rot[6 + b]))
+                        builder.store(v, rows[4 * a + b])
+                    v = builder.fadd(builder.fadd(builder.fadd(builder.fmul(p0, t[0]), builder.fmul(p1, t[1])),
+                                                  builder.fmul(p2, t[2])), p3)
+                    builder.store(v, rows[4 * a + 3])
+        entries = [builder.load(r) for r in rows]
+        for e in range(12):
+            builder.store(entries[e], vptr(chain_a.data, chain_index(j_, e)), align=8)
+        # Lanes → poses: interleave pairs of columns, then pick each lane's 128-bit halves.
+        lo = [i for pair in zip(range(0, LANES, 2), range(LANES, 2 * LANES, 2)) for i in pair]
+        hi = [i + 1 for i in lo]
+        picks = []
+        for a in range(3):
+            c0, c1, c2, c3 = entries[4 * a:4 * a + 4]
+            mixed = {}
+            for name, mask in (("lo", lo), ("hi", hi)):
+                order = llvmir.Constant(llvmir.VectorType(i32, LANES), [i32(i) for i in mask])
+                mixed[name] = (builder.shuffle_vector(c0, c1, order), builder.shuffle_vector(c2, c3, order))
+            picks.append(mixed)
+        last = llvmir.Constant(row4, [double(0.0), double(0.0), double(0.0), double(1.0)])
+        for ln in range(LANES):
+            with builder.if_then(builder.icmp_signed("<", i64(ln), nl_)):
+                pose = builder.add(builder.mul(builder.add(at_, i64(ln)), m), j_)
+                base = builder.gep(world_a.data, [builder.mul(pose, i64(16))])
+                g = ln // 2
+                half = llvmir.Constant(llvmir.VectorType(i32, 4), [i32(i) for i in (2 * g, 2 * g + 1,
+                                                                                      LANES + 2 * g,
+                                                                                      LANES + 2 * g + 1)])
+                for a in range(4):
+                    if a < 3:
+                        first, second = picks[a]["lo" if ln % 2 == 0 else "hi"]
+                        out = builder.shuffle_vector(first, second, half)
+                    else:
+                        out = last
+                    builder.store(out, builder.bitcast(builder.gep(base, [i64(4 * a)]), row4.as_pointer()),
+                                  align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+#: :func:`_fk_lanes_intrinsic` as kernels call it:
+#: ``_fk_lanes(chain, w, vals, offsets, j, parent, world, at, nl)``.
+_fk_lanes = cast("Callable[..., None]", intrinsic(_fk_lanes_intrinsic))
+
+
 @_jit
 def _basis_into(x: Floats, centers: Floats, mu: Floats, dirs: Floats, kernel: int, w: Floats) -> None:
     """The basis at handle ``x`` into ``w`` (n + 1 + r,): φ(‖x − c_j‖), then 1, then (x − μ)·U."""
@@ -671,27 +784,34 @@ def single_work_size(k: int, q: int) -> int:
 @_jit
 def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs: Floats, coef: Floats, kernel: int,
                 method: int, root: Floats, rot: Floats, at: int, ok: Flags, work: Floats, upto: int,
-                counts: Floats) -> int:
-    """Poses lo..lo + nl (nl ≤ LANES) into root[at + l], rot[at + l] and ok[lo + l].
+                counts: Floats, parents: Ints, offsets: Floats, world: Floats) -> int:
+    """Poses lo..lo + nl (nl ≤ LANES) into root[at + l], rot[at + l] and ok[lo + l], or
+    (when ``world`` has poses) into world[lo + l] (m, 4, 4) and ok[lo + l].
 
-    The same joint of the nl poses shares the orthonormalization's lanes. ``work``
-    is scratch of :func:`lanes_work_size` floats. Returns the number of (pose, joint)
-    pairs that did not converge. ``upto`` 0 stops after the interpolation (for timing
-    the stages); ``counts`` (3,) accumulates lane-block steps, matrix steps and
+    The same joint of the nl poses shares the orthonormalization's lanes and then the
+    forward kinematics' (:func:`_fk_lanes`: a joint right after its rotation, while the
+    lanes are in registers and cache). ``work`` is scratch of :func:`lanes_work_size`
+    floats. Returns the number of (pose, joint) pairs that did not converge. ``upto``
+    0 stops after the interpolation, 1 after the orthonormalization (for timing the
+    stages); ``counts`` (3,) accumulates lane-block steps, matrix steps and
     orthonormalized blocks.
     """
     k = coef.shape[1]
     q = coef.shape[0]
+    m = (k - 3) // 9
     vals = work[:k * LANES].reshape((k, LANES))
     basis = work[k * LANES:(k + q) * LANES].reshape((LANES, q))
     lanes = work[(k + q) * LANES:(k + 2 * q) * LANES].reshape((q, LANES))
-    w = work[(k + 2 * q) * LANES:(k + 2 * q + LANE_ROWS) * LANES]
-    m33 = work[(k + 2 * q + LANE_ROWS) * LANES:(k + 2 * q + LANE_ROWS) * LANES + 9].reshape((3, 3))
+    at_w = (k + 2 * q) * LANES
+    w = work[at_w:at_w + LANE_ROWS * LANES]
+    m33 = work[at_w + LANE_ROWS * LANES:at_w + LANE_ROWS * LANES + 9].reshape((3, 3))
+    chain = work[at_w + LANE_ROWS * LANES + 9:at_w + LANE_ROWS * LANES + 9 + 12 * m * LANES]
+    worlds = world.shape[0] > 0
     _interpolate_lanes(xs, lo, nl, centers, mu, dirs, coef, kernel, vals, basis, lanes)
-    for ln in range(nl):
-        for a in range(3):
-            root[at + ln, a] = vals[a, ln]
-    m = rot.shape[1]
+    if not worlds:
+        for ln in range(nl):
+            for a in range(3):
+                root[at + ln, a] = vals[a, ln]
     bad = 0
     if upto == 0:
         return bad
@@ -704,19 +824,23 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
         for ln in range(nl):
             counts[1] += w[_STEPS + ln]
         for ln in range(nl):
-            for e in range(9):
-                rot[at + ln, j, e // 3, e % 3] = w[_OUT + e * LANES + ln]
             good = w[_STATUS + ln] > 0.0
             ok[lo + ln, j] = good
             if not good:
                 bad += 1
+        if not worlds:
+            for ln in range(nl):
+                for e in range(9):
+                    rot[at + ln, j, e // 3, e % 3] = w[_OUT + e * LANES + ln]
+        elif upto >= 2:
+            _fk_lanes(chain, w, vals, offsets, j, parents[j], world, lo, nl)
     return bad
 
 
 @_jit
 def lanes_work_size(k: int, q: int) -> int:
-    """Floats of scratch :func:`_pose_lanes` needs for k channels and q basis rows."""
-    return (k + 2 * q + LANE_ROWS) * LANES + 9
+    """Floats of scratch :func:`_pose_lanes` needs for k channels (m joints) and q basis rows."""
+    return (k + 2 * q + LANE_ROWS) * LANES + 9 + 12 * ((k - 3) // 9) * LANES
 
 
 # -- packed models ----------------------------------------------------------------------
@@ -800,10 +924,12 @@ def _poses_chunk(xs: Floats, lo: int, hi: int, floats: Floats, ints: Ints, root:
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
     work = np.empty(lanes_work_size(k, coef.shape[0]) + 3)
     counts = work[-3:]
+    no_world = np.empty((0, m, 4, 4))
     bad = 0
     for i in range(lo, hi, LANES):
         nl = min(LANES, hi - i)
-        bad += _pose_lanes(xs, i, nl, centers, mu, dirs, coef, kernel, method, root, rot, i, ok, work, 2, counts)
+        bad += _pose_lanes(xs, i, nl, centers, mu, dirs, coef, kernel, method, root, rot, i, ok, work, 2, counts,
+                           parents, offsets, no_world)
     return bad
 
 
@@ -812,15 +938,13 @@ def _worlds_chunk(xs: Floats, lo: int, hi: int, floats: Floats, ints: Ints, worl
                   counts: Floats) -> int:
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
     work = np.empty(lanes_work_size(k, coef.shape[0]))
-    root = np.empty((LANES, 3))
-    rot = np.empty((LANES, m, 3, 3))
+    no_root = np.empty((0, 3))
+    no_rot = np.empty((0, m, 3, 3))
     bad = 0
     for i in range(lo, hi, LANES):
         nl = min(LANES, hi - i)
-        bad += _pose_lanes(xs, i, nl, centers, mu, dirs, coef, kernel, method, root, rot, 0, ok, work, upto, counts)
-        if upto >= 2:
-            for ln in range(nl):
-                _fk_into(root[ln], rot[ln], parents, offsets, world[i + ln])
+        bad += _pose_lanes(xs, i, nl, centers, mu, dirs, coef, kernel, method, no_root, no_rot, 0, ok, work, upto,
+                           counts, parents, offsets, world)
     return bad
 
 
