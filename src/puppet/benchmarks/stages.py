@@ -6,8 +6,8 @@ thread. The stages are timed by stopping the batch after each one
 
 - interpolation: the q·k fused multiply-adds of the product, as vector instructions of
   the width the kernels compiled to, at the rate 8 independent FMA chains reach (the
-  product also loads the coefficients and keeps the sums in memory, so it cannot
-  quite get there);
+  product keeps its sums in registers but also broadcasts each coefficient to the
+  lanes, and the basis takes square roots, so it cannot quite get there);
 - orthonormalization: its square roots and divisions (3 √ + 4 ÷ per matrix to start,
   6 + 6 per step, the lanes of a block stepping together) at the per-lane rate a probe
   of independent vector ``1/sqrt`` reaches — the divider is the bottleneck, the rest
