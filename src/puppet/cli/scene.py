@@ -11,31 +11,23 @@ import math
 from pathlib import Path
 
 from ..errors import PuppetError
+from .actions import action, group
+from .tracks import devlog_lines, devlogs_summary, track_summary, track_text
 
 
 def register(sub) -> None:
-    p = sub.add_parser("scene", help="make, check and inspect scenes (several characters in one space)",
-                       description="A scene (NAME.scene.json) places several rigs in one space, each under a "
-                                   "name with its own ground placement; puppet edit, live --scene, render and "
-                                   "export take it.")
-    ss = p.add_subparsers(dest="scene_command", metavar="ACTION", required=True)
-
-    q = ss.add_parser("new", help="write a scene file from characters given on the command line")
+    ss = group(sub, "scene", "make, check and inspect scenes (several characters in one space)",
+               "A scene (NAME.scene.json) places several rigs in one space, each under a name with its own ground "
+               "placement; puppet edit, live --scene, render and export take it.")
+    q = action(ss, "new", cmd_new, "write a scene file from characters given on the command line")
     q.add_argument("out", metavar="SCENE", help="the scene file to write (NAME.scene.json)")
     q.add_argument("--character", action="append", required=True, metavar="NAME=RIG[@X,Z[,HEADING]]",
                    help="a character: its name, its rig (built-in name or rig file) and where it stands "
                         "(metres on the ground; heading in degrees about +Y, 0 = facing +Z); repeat it")
     q.add_argument("--name", default="", help="the scene's name")
     q.add_argument("--force", action="store_true", help="replace SCENE if it exists")
-    q.set_defaults(func=cmd_new)
-
-    q = ss.add_parser("check", help="validate a scene file and every rig it names (exit 0 if good, 2 if not)")
-    q.add_argument("scene", metavar="SCENE")
-    q.set_defaults(func=cmd_check)
-
-    q = ss.add_parser("info", help="the characters of a scene: rig, placement, keys")
-    q.add_argument("scene", metavar="SCENE")
-    q.set_defaults(func=cmd_info)
+    action(ss, "check", cmd_check, "validate a scene file and every rig it names (exit 0 if good, 2 if not)", "SCENE")
+    action(ss, "info", cmd_info, "the characters of a scene: rig, placement, keys", "SCENE")
 
 
 def parse_character(text: str) -> tuple[str, str, tuple[float, float, float]]:
@@ -202,31 +194,27 @@ def scene_take_info(args) -> int:
     for a in take.scene.actors:
         tracks = []
         for tr in take.tracks_of(a.name):
-            tracks.append({"layer": tr.layer, "source": tr.source, "samples": int(len(tr.times)),
-                           "device": (tr.device or {}).get("spec"),
-                           "gaps": [[round(x, 6), round(y, 6)] for x, y in tr.gaps]})
+            tracks.append(track_summary(tr))
         chars.append({"name": a.name, "placement": [round(float(v), 6) for v in a.placement],
                       "rig": a.rig.name or None, "character": a.rig.skeleton.name,
                       "keys": sum(len(x.rig) for x in a.rig.layers), "tracks": tracks})
     s = {"path": str(take.path), "started": take.started, "samples": len(take),
          "duration_s": round(take.duration, 6), "truncated": take.truncated,
-         "characters": chars, "driven": take.driven(),
+         "characters": chars, "driven": take.driven(), "devlogs": devlogs_summary(take),
          "markers": [{"t": e.t, "label": e.data.get("label")} for e in take.markers()]}
     if args.json:
         print(json.dumps(s, indent=1))
         return 0
     lines = [f"take       {s['path']} (scene: {len(chars)} characters)",
              f"started    {s['started'] or '?'}",
-             f"samples    {s['samples']} sample times over {s['duration_s']:.3f} s"]
+             f"samples    {s['samples']} sample times over {s['duration_s']:.3f} s", *devlog_lines(s["devlogs"])]
     for c in chars:
         x, z, heading = c["placement"]
         lines.append(f"character  {c['name']}: {c['character']}, {c['keys']} keys, at x {x:+.3f} z {z:+.3f} "
                      f"heading {np.degrees(heading):+.1f}°")
         for tr in c["tracks"]:
             origin = tr["device"] or ("held (not driven)" if tr["samples"] <= 1 else tr["source"] or "device")
-            gaps = ", ".join(f"{a_:.3f}–{b_:.3f} s" for a_, b_ in tr["gaps"])
-            lines.append(f"  track    {c['name']}/{tr['layer']}: {tr['samples']} samples from {origin}"
-                         + (f", gaps {gaps}" if gaps else ""))
+            lines.append(f"  track    {c['name']}/{tr['layer']}: " + track_text(tr, origin))
     if s["markers"]:
         lines.append("markers    " + ", ".join(f"{m['label'] or '?'} @ {m['t']:.3f} s" for m in s["markers"]))
     print("\n".join(lines))

@@ -36,7 +36,7 @@ from ..engine.placement import local_points, world_points
 from ..errors import PuppetError
 from ..layers import LayeredRig
 from ..takes import Take
-from ..takes.format import next_free_path
+from ..takes.format import free_take_path
 from ..takes.layered import Track
 from ..viewer.handle_source import HandleSource
 from ..viewer.passes import Passes
@@ -291,21 +291,23 @@ class LayeredPlayback(Playback, Passes):
                 h = s.handles[i] if i < len(s.handles) else np.zeros(3)
                 playback[x.name] = Track(x.name, np.zeros(1), np.asarray(h, dtype=np.float64).reshape(1, 3),
                                          x.source)
+        path = free_take_path(self.take_path)  # names never reused (nor any device log's)
         with self.lock:
             s.rebind(playback)
-            s.start_pass(layers, preroll=self.preroll, count_in=COUNT_IN)
+            # Written as it is recorded, with every device's raw log beside it.
+            s.start_pass(layers, preroll=self.preroll, count_in=COUNT_IN, path=path, over=self.over_take)
         self.state = "recording"
         if self.output is not None:
-            self.output.event("record_start", str(next_free_path(self.take_path)))
+            self.output.event("record_start", str(path))
 
     def stop(self) -> None:
         s = self.session
         if self.state == "recording" and s.recording:
-            path = next_free_path(self.take_path)
             meta = {"over": self._over_name, "layers": sorted(self.record_layers)}
             with self.lock:
-                take = s.finish_pass(path, over=self.over_take, meta=meta)
+                take = s.finish_pass(over=self.over_take, meta=meta)
                 s.rebind({})  # every layer from its device again
+            path = take.path
             self.takes.append(path)
             if self.output is not None:
                 self.output.event("record_stop", str(path))

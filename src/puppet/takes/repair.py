@@ -1,4 +1,4 @@
-"""Repairing a take a crash cut: plain takes line by line, layered takes track by track.
+"""Repairing a take a crash cut: plain takes line by line, layered and scene takes track by track.
 
 The original is kept beside the take (``NAME.take.jsonl.orig``), the repaired take is
 written atomically, and an intact take is left untouched.
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from . import layered, reader
+from . import layered, reader, scene
 from .reader import write_take_bytes
 
 if TYPE_CHECKING:
@@ -30,7 +30,7 @@ class RepairReport:
     dropped_lines: tuple[tuple[int, str], ...]  # (line number, problem) of damaged lines removed
     truncated: bool  # a partial last line was removed
     backup: Path | None  # the original, kept beside the take
-    tracks: tuple[tuple[str, int], ...] = ()  # a layered take's (layer, samples kept) per track
+    tracks: tuple[tuple[str, int], ...] = ()  # a layered take's (layer, samples kept) per track (a scene's: NAME/LAYER)
 
     def summary(self) -> str:
         kept = f"{self.samples} samples"
@@ -58,10 +58,10 @@ def repair(path: PathLike) -> RepairReport:
     samples, and :class:`FileFormatError` is raised.
     """
     take = Path(path)
-    if layered.is_layered(take):  # one track per layer: each keeps every good sample
-        lp = layered.repair_lines(take)
+    if layered.is_layered(take) or scene.is_scene_take(take):  # tracks: each keeps every good sample
+        lp = (layered.repair_lines if layered.is_layered(take) else scene.repair_lines)(take)
         samples, events = sum(len(t.times) for t in lp.tracks), len(lp.events)
-        tracks = tuple((t.layer, len(t.times)) for t in lp.tracks)
+        tracks = tuple((f"{t.character}/{t.layer}" if t.character else t.layer, len(t.times)) for t in lp.tracks)
         truncated, bad_lines, good_lines = lp.truncated, lp.bad_lines, lp.good_lines
     else:
         p = reader.parse(take, lenient=True)
