@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import puppet.cli as cli
 from puppet import Part, Pose, Skeleton
 from puppet import rotation as R
 from puppet.engine.rig import Rig
@@ -102,3 +103,16 @@ def helpers():
     import sys
 
     return sys.modules[__name__]
+
+
+@pytest.fixture
+def run(monkeypatch, capsys):
+    """Run ``puppet ARGS`` through the real entry point (only this command group registered)."""
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("puppet.cli.capture",))
+
+    def go(*argv):
+        code = cli.main([str(a) for a in argv])
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return go

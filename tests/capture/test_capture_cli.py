@@ -7,21 +7,7 @@ import json
 import numpy as np
 import pytest
 
-import puppet.cli as cli
 from puppet.takes import Take, TakeWriter
-
-
-@pytest.fixture
-def run(monkeypatch, capsys):
-    """Run ``puppet ARGS`` through the real entry point (only this command group registered)."""
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("puppet.cli.capture",))
-
-    def go(*argv):
-        code = cli.main([str(a) for a in argv])
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return go
 
 
 @pytest.fixture

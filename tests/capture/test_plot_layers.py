@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import puppet.cli as cli
 from puppet import rigs, rotation
 from puppet.export.frames import Frames
 from puppet.export.plot import angle_curves, check_layers, figure, write
@@ -37,18 +36,6 @@ def take(tmp_path):
     h2 = np.stack([0.35 + 0.1 * np.sin(3 * t2), 1.45 + 0.2 * np.sin(2 * t2), 0.4 + 0 * t2], axis=1)
     tracks = [Track("body", t1, h1, "station=1"), Track("arm", t2, h2, "station=2", gaps=[(1.2, 1.5)])]
     return Take.load(Take.from_tracks(_rig(), tracks).save(tmp_path / "two.take.jsonl"))
-
-
-@pytest.fixture
-def run(monkeypatch, capsys):
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("puppet.cli.capture",))
-
-    def go(*argv):
-        code = cli.main([str(a) for a in argv])
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return go
 
 
 def _angles(poses):

@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from live.helpers_live import PositionParser
 from puppet import rigs, walk
-from puppet.devices.base import Chunk, Device, DeviceInfo, Parser, Sample, Transport
+from puppet.devices.base import Chunk, Device, DeviceInfo, Transport
 from puppet.devices.mapping import AbsoluteMapping
 from puppet.engine.placement import local_points, world_points
 from puppet.errors import PuppetError
@@ -44,13 +45,6 @@ class PathTransport(Transport):
 
     def close(self):
         pass
-
-
-class PositionParser(Parser):
-    protocol = "test-positions"
-
-    def feed(self, chunk):
-        return [Sample(t=chunk.t, kind="tracker", position=np.frombuffer(chunk.data, dtype=np.float64).copy())]
 
 
 def steering_device(path, **kw) -> Device:

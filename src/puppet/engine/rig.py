@@ -609,13 +609,8 @@ class Rig:
 
     def poses_at(self, positions: ArrayLike) -> Pose:
         """Batched :meth:`pose_at`: positions (N, 3) → a Pose with root (N, 3), rotations (N, m, 3, 3)."""
-        xs = self._check_positions(positions)
-        floats, ints = self._packed()
-        n, k = xs.shape[0], int(ints[3])
-        root = np.empty((n, 3))
-        rot = np.empty((n, k, 3, 3))
-        ok = np.empty((n, k), dtype=np.bool_)
-        self._report(_kernels.poses_many(xs, floats, ints, root, rot, ok), ok)
+        xs, root, rot = self._kernel_poses(positions)
+        n = xs.shape[0]
         if self._mask is not None:
             full = np.broadcast_to(self._rest.rotations, (n, *self._rest.rotations.shape)).copy()
             full[:, self._mask] = rot
@@ -637,6 +632,11 @@ class Rig:
         if self._ik_index is not None:
             pose = self.poses_at(positions)
             return pose.root, (pose.rotations if self._mask is None else pose.rotations[:, self._mask])
+        _, root, rot = self._kernel_poses(positions)
+        return root, rot
+
+    def _kernel_poses(self, positions: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xs (N, 3), root (N, 3), rotations (N, k, 3, 3)) as the kernel gives them: the masked joints only, no IK."""
         xs = self._check_positions(positions)
         floats, ints = self._packed()
         n, k = xs.shape[0], int(ints[3])
@@ -644,7 +644,7 @@ class Rig:
         rot = np.empty((n, k, 3, 3))
         ok = np.empty((n, k), dtype=np.bool_)
         self._report(_kernels.poses_many(xs, floats, ints, root, rot, ok), ok)
-        return root, rot
+        return xs, root, rot
 
     def world_at(self, position: ArrayLike) -> np.ndarray:
         """World transforms (m, 4, 4) of every joint at handle ``position``."""
