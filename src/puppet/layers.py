@@ -429,9 +429,12 @@ class LayeredRig:
                 bad = _kernels.layered_over(self._handle_rows(handles), floats, ints, out)
             elif (type(handles) is np.ndarray and handles.shape == (3,) and handles.dtype is _F64
                   and handles.flags.c_contiguous):
-                bad = _kernels.layered_shared(handles, floats, ints, out)
+                # The compiled functions called directly (their argument types are fixed
+                # here: a C float64 handle or rows, the pack's buffers, ``out``), which
+                # skips numba's per-call type dispatch (see _kernels.direct).
+                bad = _kernels.direct("layered_shared")(handles, floats, ints, out)
             else:
-                bad = _kernels.layered_one(self._handle_rows(handles), floats, ints, out)
+                bad = _kernels.direct("layered_one")(self._handle_rows(handles), floats, ints, out)
             if bad < 0:
                 raise ValueError(f"handles: must be finite, got {np.asarray(handles).tolist()}")
             pose = Pose.__new__(Pose)

@@ -973,7 +973,8 @@ _direct: dict[str, Callable[..., int]] = {}
 
 
 def direct(name: str) -> Callable[..., int]:
-    """:func:`pose_one` or :func:`world_one` as its compiled function, called without numba's dispatch.
+    """:func:`pose_one`, :func:`world_one`, :func:`layered_shared` or :func:`layered_one` as its
+    compiled function, called without numba's dispatch.
 
     A call through numba's dispatcher works out every argument's type on every call
     (about 1,000 instructions per array: a sixth of a single query); a single query's
@@ -985,10 +986,17 @@ def direct(name: str) -> Callable[..., int]:
     """
     fn = _direct.get(name)
     if fn is None:
-        dispatcher = cast(Any, {"pose_one": pose_one, "world_one": world_one}[name])
+        out = types.Array(types.float64, 1, "C")
+        dispatcher, sig = cast(Any, {
+            "pose_one": (pose_one, (*_SINGLE_ARGS, out)),
+            "world_one": (world_one, (*_SINGLE_ARGS, types.Array(types.float64, 3, "C"))),
+            # A layered rig's single query: one C-contiguous handle (3,) for every layer, or
+            # rows (L, 3); its packed buffers (LayeredRig's pack) and the output (3 + 9m,).
+            "layered_shared": (layered_shared, (types.Array(types.float64, 1, "C"), *_SINGLE_ARGS[1:], out)),
+            "layered_one": (layered_one, (types.Array(types.float64, 2, "C"), *_SINGLE_ARGS[1:], out)),
+        }[name])
         if not hasattr(dispatcher, "get_overload"):  # NUMBA_DISABLE_JIT: plain Python functions
             return cast("Callable[..., int]", dispatcher)
-        sig = (*_SINGLE_ARGS, types.Array(types.float64, 1 if name == "pose_one" else 3, "C"))
         dispatcher.compile(sig)
         fn = _direct[name] = dispatcher.get_overload(sig)
     return fn
