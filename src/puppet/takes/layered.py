@@ -141,21 +141,12 @@ def walking_poses(layer_rig: Any, track: Track, times: ArrayLike, rigs: tuple[An
     """
     from ..engine.placement import place_root
     from ..engine.skeleton import Pose
+    from .poses import stance_poses
 
     at = np.asarray(times, dtype=np.float64).reshape(-1)
     if rigs is None:
         rigs = walking_rigs_of(layer_rig, track)
-    handles = track.sample_at(at)
-    side = track.sides_at(at)
-    m = len(layer_rig.skeleton)
-    root = np.empty((len(at), 3))
-    rotations = np.empty((len(at), m, 3, 3))
-    for s in (0, 1):
-        idx = np.flatnonzero(side == s)
-        if len(idx):
-            pose = rigs[s].poses_at(handles[idx])
-            root[idx] = pose.root
-            rotations[idx] = pose.rotations
+    root, rotations = stance_poses(rigs, track.sample_at(at), track.sides_at(at))
     root, rotations = place_root(track.placements_at(at), root, rotations)
     return Pose(root, rotations)
 

@@ -167,9 +167,15 @@ def _walk_poses(take: Take, rig: Rig | None, feet: tuple[str, str], handles: np.
     drives what follows.
     """
     base = rig if rig is not None else embedded_rig(take)
-    rigs = walking_rigs(base, feet)
-    side = stance_sides(take, times)
-    m = len(base.skeleton)
+    return stance_poses(walking_rigs(base, feet), handles, stance_sides(take, times))
+
+
+def stance_poses(rigs: tuple[Rig, Rig], handles: np.ndarray, side: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(root (N, 3), rotations (N, m, 3, 3)) of handles (N, 3), each by the key set ``rigs[side[i]]``.
+
+    One batch per key set: the rig's own (0) and the mirrored one (1).
+    """
+    n, m = len(handles), len(rigs[0].skeleton)
     root = np.empty((n, 3))
     rotations = np.empty((n, m, 3, 3))
     for s in (0, 1):

@@ -644,17 +644,7 @@ class OffscreenRenderer:
 
     def render_scene(self, scene: Scene, camera: Camera | None = None, size=None) -> np.ndarray:
         """Render a prepared scene; returns ``(H, W, 3) uint8``, top row first."""
-        size = tuple(int(v) for v in (size or self.size))
-        if size[0] < 1 or size[1] < 1 or size[0] > 16384 or size[1] > 16384:
-            raise PuppetError(f"render: size {size[0]}x{size[1]} is out of range (1..16384 pixels)")
-        with self.ctx:
-            self._framebuffers(size)
-            self._target.use()
-            self.renderer.draw(scene, camera or self.camera, size)
-            if self._target is not self._resolve:
-                self.ctx.copy_framebuffer(self._resolve, self._target)
-            data = self._resolve.read(components=3, alignment=1)
-        return np.frombuffer(data, np.uint8).reshape(size[1], size[0], 3)[::-1].copy()
+        return self.render_scenes([scene], [self.renderer], camera, size)
 
     def render_scenes(self, scenes: list[Scene], renderers: list[Renderer], camera: Camera | None = None,
                       size=None) -> np.ndarray:
