@@ -196,20 +196,19 @@ def _polar_into(m: Floats) -> None:
 
 
 # -- the paper's orthonormalization in SIMD lanes ------------------------------------------
-# One 3×3 matrix per lane, LANES lanes side by side (structure of arrays), so LLVM turns
-# each step into vector instructions. A batch puts the same joint of LANES consecutive
-# poses in the lanes, a single query LANES joints of its one pose. Each lane is frozen
-# (masked update) when it converges, so every matrix gets exactly the iterations, and
-# the very roundings, of the one-matrix-at-a-time iteration: results are identical
-# whatever the neighbouring lanes hold.
+# One 3×3 matrix per lane, LANES lanes side by side (structure of arrays), the iteration
+# written as explicit LLVM vector code (:func:`_paper_lanes_intrinsic`). A batch puts the
+# same joint of LANES consecutive poses in the lanes, a single query LANES joints of its
+# one pose. Each lane is frozen (masked update) when it converges, so every matrix gets
+# exactly the iterations, and the very roundings, of the one-matrix-at-a-time iteration:
+# results are identical whatever the neighbouring lanes hold.
 #
-# Lane scratch ``w`` is one flat float64 array of LANE_ROWS rows of LANES values. The
-# rows sit at compile-time offsets of one array: with several arrays, or a 2-D array's
-# runtime strides, LLVM cannot prove the rows independent and stays scalar.
-#   rows 0..8    the input matrices, entries row-major (row 3a + b holds entry (a, b))
-#   rows 9..17   the result, same layout (while iterating: column x = rows 9, 12, 15, ...)
+# Lane scratch ``w`` is one flat float64 array of LANE_ROWS rows of LANES values:
+#   rows 0..8    the input matrices, entries row-major (row 3a + b holds entry (a, b)) —
+#                or the same rows anywhere in another array (:func:`orthonormalize_rows`)
+#   rows 9..17   the result, same layout
 #   row 18       status: 1 converged, 0 ran out of iterations, −1 fell back to polar
-#   row 19       1.0 while the lane still iterates
+#   row 19       1.0 where the lane was still iterating when the steps ran out
 #   row 20       steps the lane took (for puppet bench's count of wasted lane-steps)
 
 LANES = 8
@@ -222,165 +221,244 @@ _STEPS = 20 * LANES
 _IDENTITY = np.eye(3).ravel()
 
 
-@_jit
-def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
-    """a·b with fused multiply-adds: a₂b₂ + (a₁b₁ + a₀b₀), two roundings fewer than plain."""
-    return _fma(a2, b2, _fma(a1, b1, a0 * b0))
+#: Lanes per vector of the iteration: the LANES lanes are LANES // SUB groups of SUB that
+#: step side by side in one loop (independent chains that overlap each other's square
+#: roots and divisions), a group skipped once all its lanes are frozen. SUB doubles are
+#: one ymm register of AVX2 / AVX-512VL, two xmm of SSE2; a group's state is then 9
+#: registers (8 lanes in one vector would need 18 of AVX2's 16 for the state alone).
+SUB = 4
 
 
-@_jit
-def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
-    """a × b, each component one product rounded and one fused multiply-add (a₁b₂ − a₂b₁, ...)."""
-    return _fma(a1, b2, -(a2 * b1)), _fma(a2, b0, -(a0 * b2)), _fma(a0, b1, -(a1 * b0))
+def _paper_lanes_intrinsic(typingctx: Any, src: Any, at: Any, w: Any) -> Any:
+    """The paper's iteration on LANES matrices, as LLVM vector IR: ``(steps, fallback)``.
 
+    The input matrices are the 9 rows of LANES floats at ``src[at:at + 9 * LANES]`` (row
+    3a + b holds entry (a, b) of every lane; ``src`` may be ``w`` itself with ``at`` 0);
+    the results, statuses, still-iterating flags and steps go to ``w``'s rows 9..20 (the
+    layout above). Each lane does, operation for operation, the one-matrix-at-a-time
+    iteration (tests/core/serial_paper.py): scale by the largest entry, normalize the
+    columns, then up to PAPER_MAX_ITERATIONS steps x ← (x + u/‖u‖)/‖x + u/‖u‖‖ with
+    u = y × z (likewise y, z) while x·y, y·z, z·x are not yet small; a lane is frozen
+    once it converged or a norm collapsed (its state kept by a select). Dot products,
+    cross products and the updates are ``llvm.fma`` (a₂b₂ + (a₁b₁ + a₀b₀); a₁b₂ − a₂b₁
+    as one product and one fused multiply-add; x + u·(1/‖u‖)), square roots
+    ``llvm.sqrt``, reciprocals a division: each rounded once, on every target alike.
 
-@_jit
-def _paper_lanes(w: Floats) -> int:
-    """The paper's iteration on ``w``'s LANES input matrices into its result rows.
-
-    ``w`` is exactly LANE_ROWS × LANES floats (the layout above).
-
-    Leaves ``w``'s status row; lanes whose status is −1 (a zero or non-finite matrix, a
-    collapsed column, a reflection) still need the polar fallback (see
-    :func:`orthonormalize_lanes`). Returns the number of steps the lanes took together
-    (the most any one lane needed).
-
-    Dot products, cross products and the updates are fused multiply-adds
-    (:func:`_dot3`, :func:`_cross3`, :data:`_fma`), written out so that every lane and
-    every caller rounds alike (LLVM's own contraction would choose per loop shape): fewer
-    instructions than separate multiplies and adds (the loop is bound by instruction
-    throughput on AVX2 machines), and results within 1e-12 of the unfused iteration
-    wherever the columns are not nearly parallel (tests/core/test_lanes.py).
+    The state, masks and counts stay in registers (or the stack) for the whole
+    iteration and ``w`` is written once at the end. ``steps`` is the number of steps the
+    loop ran (the most any lane took); ``fallback`` has bit l set where lane l's status
+    is −1 (a zero or non-finite matrix, a collapsed column, a reflection: it needs the
+    polar fallback). ``src`` and ``w`` must be C-contiguous float64 (``w`` LANE_ROWS ×
+    LANES floats); reading the rows straight from the interpolated values spares the
+    caller a copy (numba's slice copy cost about as much as the iteration's first step).
     """
-    more = 0
+    for a in (src, w):
+        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and a.dtype == types.float64):
+            return None
+    sig = cast(Any, types).UniTuple(types.intp, 2)(src, types.intp, w)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        cg = cast(Any, cgutils)  # numba's code-generation helpers are untyped
+        double = llvmir.DoubleType()
+        vec = llvmir.VectorType(double, SUB)
+        i64 = llvmir.IntType(64)
+        mask = llvmir.VectorType(i64, SUB)  # all ones where true (booleans <SUB x i1> cost conversions)
+
+        def function(name: str, n: int) -> Any:
+            return cg.get_or_insert_function(builder.module, llvmir.FunctionType(vec, [vec] * n),
+                                             f"llvm.{name}.v{SUB}f64")
+
+        fma_fn, sqrt_fn, fabs_fn = function("fma", 3), function("sqrt", 1), function("fabs", 1)
+        source = context.make_array(signature.args[0])(context, builder, args[0]).data
+        data = context.make_array(signature.args[2])(context, builder, args[2]).data
+        first = args[1]
+
+        def splat(x: float) -> Any:
+            return llvmir.Constant(vec, [double(x)] * SUB)
+
+        def ptr(base: Any, offset: Any) -> Any:
+            return builder.bitcast(builder.gep(base, [offset]), vec.as_pointer())
+
+        def fma(a: Any, b: Any, c: Any) -> Any:
+            return builder.call(fma_fn, [a, b, c])
+
+        def sqrt(a: Any) -> Any:
+            return builder.call(sqrt_fn, [a])
+
+        def dot(a: list[Any], b: list[Any]) -> Any:
+            return fma(a[2], b[2], fma(a[1], b[1], builder.fmul(a[0], b[0])))
+
+        def cross(a: list[Any], b: list[Any]) -> list[Any]:
+            def term(i: int, j: int) -> Any:  # a_i b_j − a_j b_i
+                return fma(a[i], b[j], builder.fsub(splat(-0.0), builder.fmul(a[j], b[i])))
+            return [term(1, 2), term(2, 0), term(0, 1)]
+
+        def compare(op: str, a: Any, b: Any) -> Any:
+            return builder.sext(builder.fcmp_ordered(op, a, b), mask)  # NaN compares false
+
+        def all_of(*ms: Any) -> Any:
+            out = ms[0]
+            for m in ms[1:]:
+                out = builder.and_(out, m)
+            return out
+
+        def not_(m: Any) -> Any:
+            return builder.not_(m)
+
+        def pick(m: Any, a: Any, b: Any) -> Any:
+            return builder.select(builder.trunc(m, llvmir.VectorType(llvmir.IntType(1), SUB)), a, b)
+
+        def bits(m: Any) -> Any:
+            """Bit l of the result set where lane l of ``m`` is set."""
+            narrow = builder.trunc(m, llvmir.VectorType(llvmir.IntType(1), SUB))
+            return builder.zext(builder.bitcast(narrow, llvmir.IntType(SUB)), i64)
+
+        def inverse_norms(vs: list[list[Any]]) -> tuple[list[Any], Any]:
+            """1/‖v‖ of each vector (a square root, then a division), and 'no norm collapsed'."""
+            inv, fine = [], []
+            for v in vs:
+                n = sqrt(dot(v, v))
+                fine.append(compare(">", n, splat(DEGENERATE)))
+                inv.append(builder.fdiv(splat(1.0), n))
+            return inv, all_of(*fine)
+
+        def scaled(vs: list[list[Any]], by: list[Any]) -> list[list[Any]]:
+            return [[builder.fmul(e, r) for e in v] for v, r in zip(vs, by)]
+
+        def converged(x: list[Any], y: list[Any], z: list[Any]) -> Any:
+            xy, yz, zx = dot(x, y), dot(y, z), dot(z, x)
+            return compare("<", fma(zx, zx, fma(yz, yz, builder.fmul(xy, xy))), splat(PAPER_TOLERANCE))
+
+        groups = range(LANES // SUB)
+        # Per group: the columns x, y, z (entries 0..2 each); lanes still iterating, that
+        # fell back (a collapsed norm), that converged; steps taken.
+        cols = [[[cg.alloca_once(builder, vec) for _ in range(3)] for _ in range(3)] for _ in groups]
+        active, failed, done = ([cg.alloca_once(builder, mask) for _ in groups] for _ in range(3))
+        steps = [cg.alloca_once(builder, vec) for _ in groups]
+        for g in groups:
+            # Scale first so huge (but finite) entries cannot overflow in the squares;
+            # "v > big" skips NaN entries, as the serial kernel's comparison does.
+            m = [builder.load(ptr(source, builder.add(first, i64(e * LANES + g * SUB))), align=8) for e in range(9)]
+            big = splat(0.0)
+            for e in range(9):
+                v = builder.call(fabs_fn, [m[e]])
+                big = builder.select(builder.fcmp_ordered(">", v, big), v, big)
+            fine = all_of(compare(">", big, splat(0.0)), compare("<", big, splat(math.inf)))
+            s = builder.fdiv(splat(1.0), big)
+            start = [[builder.fmul(m[3 * i + c], s) for i in range(3)] for c in range(3)]
+            inv, good = inverse_norms(start)
+            good = all_of(fine, good)
+            x, y, z = scaled(start, inv)
+            conv = converged(x, y, z)
+            for c, col in enumerate((x, y, z)):
+                for i in range(3):
+                    builder.store(col[i], cols[g][c][i])
+            builder.store(all_of(good, not_(conv)), active[g])
+            builder.store(not_(good), failed[g])
+            builder.store(all_of(good, conv), done[g])
+            builder.store(splat(0.0), steps[g])
+
+        count = cg.alloca_once_value(builder, i64(0))
+        head = builder.append_basic_block("paper.head")
+        body = builder.append_basic_block("paper.body")
+        end = builder.append_basic_block("paper.end")
+        builder.branch(head)
+        builder.position_at_end(head)
+        more = builder.load(active[0])
+        for g in groups[1:]:
+            more = builder.or_(more, builder.load(active[g]))
+        below = builder.icmp_signed("<", builder.load(count), i64(PAPER_MAX_ITERATIONS))
+        builder.cbranch(builder.and_(builder.icmp_unsigned("!=", bits(more), i64(0)), below), body, end)
+        builder.position_at_end(body)
+        for g in groups:
+            act = builder.load(active[g])
+            # A group whose lanes are all frozen has nothing to do (its selects would keep it).
+            with builder.if_then(builder.icmp_unsigned("!=", bits(act), i64(0))):
+                x, y, z = ([builder.load(p) for p in col] for col in cols[g])
+                # u = y × z, v = z × x, w = x × y; x ← (x + u/‖u‖)/‖…‖, ... (the paper's
+                # x = (x + u)/2 with u of unit length: the halving cancels in the normalization).
+                raw = [cross(y, z), cross(z, x), cross(x, y)]
+                inv, fine = inverse_norms(raw)
+                summed = [[fma(raw[k][i], inv[k], col[i]) for i in range(3)] for k, col in enumerate((x, y, z))]
+                inv, fine_summed = inverse_norms(summed)
+                new = scaled(summed, inv)
+                fine = all_of(fine, fine_summed)
+                conv = converged(*new)
+                step = all_of(act, fine)
+                builder.store(builder.or_(builder.load(failed[g]), all_of(act, not_(fine))), failed[g])
+                builder.store(builder.or_(builder.load(done[g]), all_of(step, conv)), done[g])
+                builder.store(all_of(step, not_(conv)), active[g])
+                builder.store(builder.fadd(builder.load(steps[g]), pick(step, splat(1.0), splat(0.0))), steps[g])
+                for c, (now, nxt) in enumerate(zip((x, y, z), new)):
+                    for i in range(3):
+                        builder.store(pick(step, nxt[i], now[i]), cols[g][c][i])
+        builder.store(builder.add(builder.load(count), i64(1)), count)
+        builder.branch(head)
+
+        builder.position_at_end(end)
+        fallback = i64(0)
+        for g in groups:
+            x, y, z = ([builder.load(p) for p in col] for col in cols[g])
+            # A reflection "converges" to an orthonormal left-handed basis: not a rotation.
+            bad = builder.or_(builder.load(failed[g]), compare("<=", dot(cross(x, y), z), splat(0.0)))
+            for c, col in enumerate((x, y, z)):
+                for i in range(3):
+                    builder.store(col[i], ptr(data, i64(_OUT + (3 * i + c) * LANES + g * SUB)), align=8)
+            status = pick(bad, splat(-1.0), pick(builder.load(done[g]), splat(1.0), splat(0.0)))
+            builder.store(status, ptr(data, i64(_STATUS + g * SUB)), align=8)
+            builder.store(pick(builder.load(active[g]), splat(1.0), splat(0.0)), ptr(data, i64(_ACTIVE + g * SUB)),
+                          align=8)
+            builder.store(builder.load(steps[g]), ptr(data, i64(_STEPS + g * SUB)), align=8)
+            fallback = builder.or_(fallback, builder.shl(bits(bad), i64(g * SUB)))
+        return context.make_tuple(builder, signature.return_type, [builder.load(count), fallback])
+
+    return sig, codegen
+
+
+#: :func:`_paper_lanes_intrinsic` as kernels call it: ``steps, fallback = _paper_lanes(src, at, w)``.
+_paper_lanes = cast("Callable[[Floats, int, Floats], tuple[int, int]]", intrinsic(_paper_lanes_intrinsic))
+
+
+@_jit
+def orthonormalize_rows(src: Floats, at: int, w: Floats, nl: int, method: int, m: Floats) -> int:
+    """Orthonormalize the LANES matrices whose rows are ``src[at:at + 9 * LANES]`` into ``w``.
+
+    The input layout is that of ``w``'s rows 0..8 (row 3a + b holds entry (a, b) of every
+    lane); afterwards ``w``'s result rows hold the matrices and its status row 1 where a
+    matrix converged and 0 or −1 where it did not (−1: it fell back to polar). Lanes 0..nl
+    are the ones asked for; lanes from nl on must hold finite values (they are computed
+    and ignored). ``m`` (3, 3) is scratch for the fallback. Returns the steps the lanes
+    took together (0 for "polar" and "none").
+    """
     steps = 0
-    for ln in range(LANES):
-        # Scale first so huge (but finite) entries cannot overflow in the squares.
-        big = 0.0
-        for e in range(9):
-            v = abs(w[e * LANES + ln])
-            big = v if v > big else big
-        fine = (big > 0.0) & (big < math.inf)
-        s = 1.0 / big
-        x0, x1, x2 = w[ln] * s, w[3 * LANES + ln] * s, w[6 * LANES + ln] * s
-        y0, y1, y2 = w[LANES + ln] * s, w[4 * LANES + ln] * s, w[7 * LANES + ln] * s
-        z0, z1, z2 = w[2 * LANES + ln] * s, w[5 * LANES + ln] * s, w[8 * LANES + ln] * s
-        nx = math.sqrt(_dot3(x0, x1, x2, x0, x1, x2))
-        ny = math.sqrt(_dot3(y0, y1, y2, y0, y1, y2))
-        nz = math.sqrt(_dot3(z0, z1, z2, z0, z1, z2))
-        good = fine & (nx > DEGENERATE) & (ny > DEGENERATE) & (nz > DEGENERATE)
-        ix, iy, iz = 1.0 / nx, 1.0 / ny, 1.0 / nz
-        x0, x1, x2 = x0 * ix, x1 * ix, x2 * ix
-        y0, y1, y2 = y0 * iy, y1 * iy, y2 * iy
-        z0, z1, z2 = z0 * iz, z1 * iz, z2 * iz
-        w[_OUT + ln], w[_OUT + 3 * LANES + ln], w[_OUT + 6 * LANES + ln] = x0, x1, x2
-        w[_OUT + LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 7 * LANES + ln] = y0, y1, y2
-        w[_OUT + 2 * LANES + ln], w[_OUT + 5 * LANES + ln], w[_OUT + 8 * LANES + ln] = z0, z1, z2
-        # The stopping rule, checked on every state the lane reaches.
-        xy = _dot3(x0, x1, x2, y0, y1, y2)
-        yz = _dot3(y0, y1, y2, z0, z1, z2)
-        zx = _dot3(z0, z1, z2, x0, x1, x2)
-        conv = _fma(zx, zx, _fma(yz, yz, xy * xy)) < PAPER_TOLERANCE
-        going = good & ~conv
-        # Flags as arithmetic on 0/1, not branches: a branch per lane keeps LLVM from
-        # vectorizing the loop (or turns the store into a slow masked store).
-        w[_STATUS + ln] = (1.0 if good else 0.0) * ((1.0 if conv else 0.0) + 1.0) - 1.0
-        w[_ACTIVE + ln] = 1.0 if going else 0.0
-        w[_STEPS + ln] = 0.0
-        more |= going
-    for _it in range(PAPER_MAX_ITERATIONS):
-        if not more:
-            break
-        more = 0
-        steps += 1
+    fallback = (1 << nl) - 1
+    if method == METHOD_PAPER:
+        steps, fallback = _paper_lanes(src, at, w)
+        fallback &= (1 << nl) - 1
+    else:
         for ln in range(LANES):
-            x0, x1, x2 = w[_OUT + ln], w[_OUT + 3 * LANES + ln], w[_OUT + 6 * LANES + ln]
-            y0, y1, y2 = w[_OUT + LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 7 * LANES + ln]
-            z0, z1, z2 = w[_OUT + 2 * LANES + ln], w[_OUT + 5 * LANES + ln], w[_OUT + 8 * LANES + ln]
-            # u = y × z, v = z × x, w = x × y, each normalized.
-            u0, u1, u2 = _cross3(y0, y1, y2, z0, z1, z2)
-            v0, v1, v2 = _cross3(z0, z1, z2, x0, x1, x2)
-            w0, w1, w2 = _cross3(x0, x1, x2, y0, y1, y2)
-            nu = math.sqrt(_dot3(u0, u1, u2, u0, u1, u2))
-            nv = math.sqrt(_dot3(v0, v1, v2, v0, v1, v2))
-            nw = math.sqrt(_dot3(w0, w1, w2, w0, w1, w2))
-            # x = (x + u)/2, ... normalized (the halving cancels in the normalization).
-            iu, iv, iw = 1.0 / nu, 1.0 / nv, 1.0 / nw
-            p0, p1, p2 = _fma(u0, iu, x0), _fma(u1, iu, x1), _fma(u2, iu, x2)
-            q0, q1, q2 = _fma(v0, iv, y0), _fma(v1, iv, y1), _fma(v2, iv, y2)
-            r0, r1, r2 = _fma(w0, iw, z0), _fma(w1, iw, z1), _fma(w2, iw, z2)
-            nx = math.sqrt(_dot3(p0, p1, p2, p0, p1, p2))
-            ny = math.sqrt(_dot3(q0, q1, q2, q0, q1, q2))
-            nz = math.sqrt(_dot3(r0, r1, r2, r0, r1, r2))
-            ix, iy, iz = 1.0 / nx, 1.0 / ny, 1.0 / nz
-            p0, p1, p2 = p0 * ix, p1 * ix, p2 * ix
-            q0, q1, q2 = q0 * iy, q1 * iy, q2 * iy
-            r0, r1, r2 = r0 * iz, r1 * iz, r2 * iz
-            fine = ((nu > DEGENERATE) & (nv > DEGENERATE) & (nw > DEGENERATE)
-                    & (nx > DEGENERATE) & (ny > DEGENERATE) & (nz > DEGENERATE))
-            xy = _dot3(p0, p1, p2, q0, q1, q2)
-            yz = _dot3(q0, q1, q2, r0, r1, r2)
-            zx = _dot3(r0, r1, r2, p0, p1, p2)
-            conv = _fma(zx, zx, _fma(yz, yz, xy * xy)) < PAPER_TOLERANCE
-            active = w[_ACTIVE + ln] > 0.0
-            step = active & fine
-            going = step & ~conv
-            status = w[_STATUS + ln]
-            status = -1.0 if active & ~fine else status
-            status = 1.0 if step & conv else status
-            w[_STATUS + ln] = status
-            w[_ACTIVE + ln] = 1.0 if going else 0.0
-            w[_STEPS + ln] += 1.0 if step else 0.0
-            more |= going
-            w[_OUT + ln] = p0 if step else x0
-            w[_OUT + 3 * LANES + ln] = p1 if step else x1
-            w[_OUT + 6 * LANES + ln] = p2 if step else x2
-            w[_OUT + LANES + ln] = q0 if step else y0
-            w[_OUT + 4 * LANES + ln] = q1 if step else y1
-            w[_OUT + 7 * LANES + ln] = q2 if step else y2
-            w[_OUT + 2 * LANES + ln] = r0 if step else z0
-            w[_OUT + 5 * LANES + ln] = r1 if step else z1
-            w[_OUT + 8 * LANES + ln] = r2 if step else z2
-    # The trip count read from w (LANES all the same): a constant one gets this loop
-    # unrolled into scalar code, a runtime one gets it vectorized.
-    for ln in range(w.shape[0] // LANE_ROWS):
-        # A reflection "converges" to an orthonormal left-handed basis: not a rotation.
-        x0, x1, x2 = w[_OUT + ln], w[_OUT + 3 * LANES + ln], w[_OUT + 6 * LANES + ln]
-        y0, y1, y2 = w[_OUT + LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 7 * LANES + ln]
-        z0, z1, z2 = w[_OUT + 2 * LANES + ln], w[_OUT + 5 * LANES + ln], w[_OUT + 8 * LANES + ln]
-        w0, w1, w2 = _cross3(x0, x1, x2, y0, y1, y2)
-        flipped = _dot3(w0, w1, w2, z0, z1, z2) <= 0.0
-        # min, not "−1 if flipped else unchanged": LLVM would make that a branch per lane.
-        w[_STATUS + ln] = min(w[_STATUS + ln], -1.0 if flipped else 1.0)
+            w[_STATUS + ln] = -1.0  # every lane takes the per-matrix path below
+            w[_STEPS + ln] = 0.0
+    while fallback:
+        # Each lane whose status is −1 (every lane for "polar" and "none"), lowest first.
+        ln = 0
+        while not (fallback >> ln) & 1:
+            ln += 1
+        fallback &= fallback - 1
+        for e in range(9):
+            m[e // 3, e % 3] = src[at + e * LANES + ln]
+        if method != METHOD_NONE:
+            _polar_into(m)
+        for e in range(9):
+            w[_OUT + e * LANES + ln] = m[e // 3, e % 3]
+        w[_STATUS + ln] = 1.0 if method != METHOD_PAPER else -1.0
     return steps
 
 
 @_jit
 def orthonormalize_lanes(w: Floats, nl: int, method: int, m: Floats) -> int:
-    """Orthonormalize lanes 0..nl of ``w``'s input rows into its result rows (layout above).
-
-    Afterwards ``w``'s status row holds 1 where the matrix converged and 0 or −1 where
-    it did not (−1: it fell back to polar). ``m`` (3, 3) is scratch for the fallback.
-    Lanes from nl on must hold finite values (they are computed and ignored). Returns
-    the steps the lanes took together (0 for "polar" and "none").
-    """
-    steps = 0
-    if method == METHOD_PAPER:
-        steps = _paper_lanes(w)
-    else:
-        for ln in range(LANES):
-            w[_STATUS + ln] = -1.0  # every lane takes the per-matrix path below
-            w[_STEPS + ln] = 0.0
-    for ln in range(nl):
-        if w[_STATUS + ln] < 0.0:
-            for e in range(9):
-                m[e // 3, e % 3] = w[e * LANES + ln]
-            if method != METHOD_NONE:
-                _polar_into(m)
-            for e in range(9):
-                w[_OUT + e * LANES + ln] = m[e // 3, e % 3]
-            w[_STATUS + ln] = 1.0 if method != METHOD_PAPER else -1.0
-    return steps
+    """:func:`orthonormalize_rows` on ``w``'s own input rows (0..8)."""
+    return orthonormalize_rows(w, 0, w, nl, method, m)
 
 
 @_jit
@@ -865,9 +943,9 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
         return bad
     flat = work[:k * LANES]
     for j in range(m):
-        # The joint's 9 channels of every lane are one contiguous run of vals: the input rows.
-        w[:9 * LANES] = flat[(3 + 9 * j) * LANES:(12 + 9 * j) * LANES]
-        counts[0] += orthonormalize_lanes(w, nl, method, m33)
+        # The joint's 9 channels of every lane are one contiguous run of vals: the input
+        # rows, read in place (a slice copy into w cost as much as a step of the iteration).
+        counts[0] += orthonormalize_rows(flat, (3 + 9 * j) * LANES, w, nl, method, m33)
         counts[2] += 1
         for ln in range(nl):
             counts[1] += w[_STEPS + ln]
@@ -1311,7 +1389,10 @@ def vector_isa() -> dict[str, Any]:
     import llvmlite.binding as llvm
     import numba as nb
 
-    probe = nb.njit(error_model="numpy", nogil=True)(cast(Any, _paper_lanes).py_func)
+    def lanes(w: Floats) -> int:
+        return _paper_lanes(w, 0, w)[0]
+
+    probe = nb.njit(error_model="numpy", nogil=True)(lanes)
     probe.compile((nb.float64[::1],))
     asm = "\n".join(probe.inspect_asm().values())
     ops = re.findall(r"\bv?(?:sqrt|div)(p|s)d\s+[^\n]*", asm)
