@@ -216,4 +216,34 @@ def test_the_lanes_compile_to_vector_and_fused_instructions_where_the_machine_ha
 
 def test_lane_width_is_what_the_scratch_layout_assumes():
     assert _kernels.CHUNK % _kernels.LANES == 0
+    assert _kernels.LANES % _kernels.SUB == 0  # the iteration's groups of lanes
     assert _kernels.LANE_ROWS * _kernels.LANES == _kernels._STEPS + _kernels.LANES  # the last row
+
+
+@pytest.mark.parametrize("method", [_kernels.METHOD_PAPER, _kernels.METHOD_POLAR, _kernels.METHOD_NONE])
+@pytest.mark.parametrize("nl", [1, 5, _kernels.LANES])
+def test_rows_read_in_place_give_what_the_lane_scratch_gives(rng, method, nl):
+    """A batch hands each joint's rows to the iteration where they lie (no copy into the scratch)."""
+    mats = matrices(rng)
+    lanes, rows = _kernels.LANES, 9 * _kernels.LANES
+    m33 = np.empty((3, 3))
+    for b0 in range(0, len(mats) - lanes, lanes):
+        block = mats[b0:b0 + lanes].reshape(lanes, 9).T.ravel()  # row e holds entry e of every lane
+        src = rng.normal(size=3 * rows)
+        at = int(rng.integers(0, 2 * rows))
+        src[at:at + rows] = block
+        before = src.copy()
+        w = np.full(_kernels.LANE_ROWS * lanes, np.nan)
+        w[:rows] = block
+        steps = _kernels.orthonormalize_lanes(w, nl, method, m33)
+        w2 = np.full(_kernels.LANE_ROWS * lanes, np.nan)
+        assert _kernels.orthonormalize_rows(src, at, w2, nl, method, m33) == steps
+        out = slice(_kernels._OUT, _kernels._STATUS + nl)
+        np.testing.assert_array_equal(w2[out].reshape(-1), w[out].reshape(-1))
+        np.testing.assert_array_equal(w2[_kernels._STEPS:_kernels._STEPS + nl], w[_kernels._STEPS:_kernels._STEPS + nl])
+        np.testing.assert_array_equal(src, before)  # the input is only read
+        if method == _kernels.METHOD_PAPER:
+            for ln in range(nl):
+                want, converged = serial(mats[b0 + ln])
+                np.testing.assert_array_equal(w2[_kernels._OUT + ln:_kernels._STATUS:lanes], want.ravel())
+                assert (w2[_kernels._STATUS + ln] > 0) == converged
