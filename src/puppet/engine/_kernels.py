@@ -15,9 +15,10 @@ consecutive poses side by side, a single query LANES joints of its pose. Batch a
 single queries give bit-identical results (tests/core/test_lanes.py).
 
 A batch keeps its LANES poses in lanes from end to end: the interpolation product
-(:func:`_lanes_product`) and the forward kinematics (:func:`_fk_lanes`) are written
-as LLVM vector IR over the lanes, doing the single query's multiply-adds, products
-and sums in its order (tests/core/test_batch_product.py holds them to it bit for bit).
+(:func:`_lanes_product`), the orthonormalization (:func:`_paper_lanes`) and the forward
+kinematics (:func:`_fk_lanes`) are written as LLVM vector IR over the lanes, doing the
+single query's multiply-adds, products and sums in its order (tests/core/test_lanes.py
+and test_batch_product.py hold them to it bit for bit).
 """
 
 from __future__ import annotations
