@@ -1,11 +1,12 @@
 """The batch's interpolation product rounds exactly as a single query's.
 
-The batch multiplies LANES poses' basis values by the coefficient matrix with the
-lanes as the vector dimension and the running sums in vector registers
-(``_kernels._lanes_product``, explicit LLVM vector IR); a single query runs the
-same fused multiply-adds in the same row order over its one pose (``_kernels._product``).
-These tests hold the two to bit-for-bit equality for every shape the blocking has
-edges at, and both to a plain numpy product to 1e-12.
+The batch computes LANES poses' basis values side by side (``_kernels._basis_lanes``)
+and multiplies them by the coefficient matrix with the lanes as the vector dimension and
+the running sums in vector registers (``_kernels._lanes_product``), both explicit LLVM
+vector IR; a single query computes its one pose's basis (``_kernels._basis_into``) and runs
+the same fused multiply-adds in the same row order (``_kernels._product``). These tests
+hold the two to bit-for-bit equality for every shape the blocking has edges at, and the
+product to a plain numpy product to 1e-12.
 """
 
 import numba
@@ -24,6 +25,46 @@ def lanes_product(basis_lanes, coef):
     vals = np.empty((coef.shape[1], LANES))
     _kernels._lanes_product(vals, basis_lanes, coef)
     return vals
+
+
+@numba.njit
+def lanes_basis(xs, lo, nl, centers, mu, dirs, kernel):
+    basis = np.full((centers.shape[0] + 1 + dirs.shape[0], LANES), np.nan)
+    _kernels._basis_lanes(basis, xs, lo, nl, centers, mu, dirs, kernel)
+    return basis
+
+
+@numba.njit
+def single_basis(x, centers, mu, dirs, kernel):
+    basis = np.full(centers.shape[0] + 1 + dirs.shape[0], np.nan)
+    _kernels._basis_into(x, centers, mu, dirs, kernel, basis)
+    return basis
+
+
+@pytest.mark.parametrize("kernel", [_kernels.KERNEL_LINEAR, _kernels.KERNEL_CUBIC])
+@pytest.mark.parametrize("n, r", [(0, 0), (1, 0), (5, 2), (20, 3)])
+@pytest.mark.parametrize("lo, nl", [(0, LANES), (3, 5), (12, 1)])
+def test_lanes_basis_equals_the_single_basis_exactly(rng, kernel, n, r, lo, nl):
+    """Every lane, idle ones (repeating the last pose) included; handles from near to far
+    beyond MAX_RADIUS (pulled back lane by lane), so each branch of the single basis is met."""
+    centers = rng.normal(size=(n, 3))
+    mu = rng.normal(size=3)
+    dirs = np.linalg.qr(rng.normal(size=(3, 3)))[0][:r]
+    xs = rng.normal(size=(13, 3)) * 10.0 ** rng.uniform(-3, 8, size=(13, 1))
+    far = np.linalg.norm(xs - mu, axis=1) > _kernels.MAX_RADIUS
+    assert far.any() and not far.all()
+    basis = lanes_basis(xs, lo, nl, centers, mu, dirs, kernel)
+    for ln in range(LANES):
+        np.testing.assert_array_equal(basis[:, ln], single_basis(xs[lo + min(ln, nl - 1)], centers, mu, dirs, kernel))
+
+
+def test_lanes_basis_reads_strided_handles(rng):
+    centers, mu, dirs = rng.normal(size=(7, 3)), rng.normal(size=3), np.eye(3)[:2]
+    xs = rng.normal(size=(LANES, 6))[:, ::2]  # a view with a column stride of two floats
+    basis = lanes_basis(xs, 0, LANES, centers, mu, dirs, _kernels.KERNEL_CUBIC)
+    for ln in range(LANES):
+        np.testing.assert_array_equal(basis[:, ln], single_basis(np.ascontiguousarray(xs[ln]), centers, mu, dirs,
+                                                                 _kernels.KERNEL_CUBIC))
 
 
 @numba.njit

@@ -28,6 +28,24 @@ def one_thread(fn):
         numba.set_num_threads(threads)
 
 
+def wall_and_cpu(fn, repeat: int = 5) -> tuple[float, float]:
+    """Median (wall seconds, CPU seconds of the whole process) per call of ``fn``.
+
+    The process's CPU time counts every thread's: for a parallel call, CPU / wall is how
+    many cores it actually had, and CPU per item beside one thread's says whether the
+    threads slowed each other down (shared memory bandwidth, a shared core) or only
+    waited for a core.
+    """
+    fn()
+    walls, cpus = [], []
+    for _ in range(repeat):
+        t0, c0 = time.perf_counter(), time.process_time()
+        fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return float(np.median(walls)), float(np.median(cpus))
+
+
 def reference_rig(m: int = 30, n: int = 20, seed: int = 0, method: str = "paper"):
     """A random rig of m joints (a tree) and n keys spread over a 1 m cube."""
     from ..engine.rig import Rig
@@ -197,9 +215,9 @@ def run(quick: bool = False, cold: bool = False) -> dict:
     xs = np.random.default_rng(6).uniform(-0.6, 0.6, (n_batch, 3)) + (0, 1.2, 0.4)
     out = np.empty((n_batch, 30, 4, 4))
     rig.worlds_at(xs[:100])
-    t_out = median_time(lambda: rig.worlds_at(xs, out=out), repeat=5, number=1)
+    t_out, cpu_out = wall_and_cpu(lambda: rig.worlds_at(xs, out=out))
     t_new = median_time(lambda: rig.worlds_at(xs), repeat=3, number=1)
-    t_one = one_thread(lambda: median_time(lambda: rig.worlds_at(xs, out=out), repeat=5, number=1))
+    t_one, cpu_one = one_thread(lambda: wall_and_cpu(lambda: rig.worlds_at(xs, out=out)))
     isa = _kernels.vector_isa()
     threads = numba.get_num_threads()
     rows += [
@@ -208,11 +226,15 @@ def run(quick: bool = False, cold: bool = False) -> dict:
         ["  into a new array (allocation included)", f"{n_batch / t_new:,.0f} poses/s", ""],
         ["  per pose per core (same, 1 thread)", f"{t_one / n_batch * 1e6:.2f} µs",
          f"{threads} threads give {t_one / t_out:.2f}× this"],
+        [f"  CPU time per pose, {threads} threads / 1 thread", f"{cpu_out / n_batch * 1e6:.2f} / "
+         f"{cpu_one / n_batch * 1e6:.2f} µs", f"the {threads} threads had {cpu_out / t_out:.2f} cores of {threads}"],
         ["  orthonormalization lanes compiled to", isa["isa"],
          f"{_kernels.LANES} lanes; LLVM target {isa['cpu']} ({isa['features']})"],
     ]
     js.update(batch_poses_per_s=n_batch / t_out, batch_alloc_poses_per_s=n_batch / t_new,
-              batch_us_per_pose_one_core=t_one / n_batch * 1e6, kernel_isa=isa["isa"],
+              batch_us_per_pose_one_core=t_one / n_batch * 1e6, batch_cpu_us_per_pose=cpu_out / n_batch * 1e6,
+              batch_cpu_us_per_pose_one_thread=cpu_one / n_batch * 1e6, batch_cores_used=cpu_out / t_out,
+              kernel_isa=isa["isa"],
               kernel_vector_bits=isa["width_bits"], kernel_fma=isa["fma"], kernel_target_cpu=isa["cpu"])
 
     r64 = fit_time(n=64)

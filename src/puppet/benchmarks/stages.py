@@ -7,13 +7,17 @@ thread. The stages are timed by stopping the batch after each one
 - interpolation: the q·k fused multiply-adds of the product, as vector instructions of
   the width the kernels compiled to, at the rate 8 independent FMA chains reach (the
   product keeps its sums in registers but also broadcasts each coefficient to the
-  lanes, and the basis takes square roots, so it cannot quite get there);
+  lanes, and the basis takes n square roots per pose, vector ones across the lanes, so
+  it cannot quite get there);
 - orthonormalization: its square roots and divisions (3 √ + 4 ÷ per matrix to start,
   6 + 6 per step, the lanes of a block stepping together) at the per-lane rate a probe
   of independent vector ``1/sqrt`` reaches — the divider is the bottleneck, the rest
   of the arithmetic hides behind it;
 - forward kinematics: writing the 16·m floats of each pose at the rate ``ndarray.fill``
   writes a buffer of the same size.
+
+Each stage is also given per joint (the orthonormalization per lane-step too: a block's
+lanes step together until its slowest lane has converged).
 """
 
 from __future__ import annotations
@@ -103,9 +107,12 @@ def run(quick: bool = False) -> dict:
          f"{steps_per_block:.2f} steps per block of {_kernels.LANES}; lanes busy {busy * 100:.0f}%"],
         ["  forward kinematics + writing the world transforms", f"{(t2 - t1) * 1e6:.2f}",
          f"{fill * 1e6:.2f} (writing {m * 128:,} bytes/pose at fill speed)"],
+        ["    per joint", f"{(t2 - t1) / m * 1e9:.1f} ns", f"{fill / m * 1e9:.1f} ns to write its 128 bytes"],
         ["  whole pose", f"{t2 * 1e6:.2f}", f"{(interp_floor + ortho_floor + fill) * 1e6:.2f} (sum of floors)"],
     ]
     js = {"interp_us": t0 * 1e6, "ortho_us": (t1 - t0) * 1e6, "fk_us": (t2 - t1) * 1e6, "pose_us": t2 * 1e6,
           "interp_floor_us": interp_floor * 1e6, "ortho_floor_us": ortho_floor * 1e6, "fk_floor_us": fill * 1e6,
-          "steps_per_block": steps_per_block, "lanes_busy": busy, "fma_ns": fma * 1e9, "divider_ns": div * 1e9}
+          "steps_per_block": steps_per_block, "lanes_busy": busy, "fma_ns": fma * 1e9, "divider_ns": div * 1e9,
+          "ortho_ns_per_joint": (t1 - t0) / m * 1e9, "ortho_ns_per_lane_step": (t1 - t0) / (m * steps_per_block) * 1e9,
+          "fk_ns_per_joint": (t2 - t1) / m * 1e9}
     return {"title": "where a batch pose's time goes (puppet.engine._kernels stages)", "rows": rows, "json": js}

@@ -563,8 +563,11 @@ def _lanes_product_intrinsic(typingctx: Any, vals: Any, basis: Any, coef: Any) -
         with cg.for_range(builder, full) as loop:
             block(builder.mul(loop.index, i64(BLOCK)), BLOCK)
         done = builder.mul(full, i64(BLOCK))
-        with cg.for_range(builder, builder.sub(k, done)) as loop:
-            block(builder.add(done, loop.index), 1)
+        rest = builder.sub(k, done)
+        # The last k mod BLOCK channels as one narrower block (one pass over the rows).
+        for width in range(1, BLOCK):
+            with builder.if_then(builder.icmp_signed("==", rest, i64(width))):
+                block(done, width)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -682,6 +685,97 @@ def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: 
 _fk_lanes = cast("Callable[..., None]", intrinsic(_fk_lanes_intrinsic))
 
 
+def _basis_lanes_intrinsic(typingctx: Any, lanes: Any, xs: Any, lo: Any, nl: Any, centers: Any, mu: Any,
+                           dirs: Any, kernel: Any) -> Any:
+    """The basis at the handles of a block of poses into ``lanes`` (q, LANES), lanes as the vector dimension.
+
+    Lane l holds the basis at ``xs[lo + min(l, nl − 1)]`` (idle lanes repeat the last
+    pose): φ(‖x − c_j‖) in rows 0..n, 1 in row n, (x − μ)·U in the rows after, each
+    value from :func:`_basis_into`'s operations in its order (the far handle's pull-back
+    a per-lane select), so every lane is bit for bit what a single query computes for
+    its handle (tests/core/test_batch_product.py). Emitted as LLVM vector IR like
+    :func:`_lanes_product`, whose input it is: 20 square roots of a pose become 20 lanes
+    of vector square roots, and no transpose is needed. ``lanes`` must be C-contiguous;
+    the others any float64 arrays (xs (N, 3), centers (n, 3), mu (3,), dirs (r, 3)).
+    """
+    if not (isinstance(lanes, types.Array) and lanes.ndim == 2 and lanes.layout == "C"
+            and lanes.dtype == types.float64):
+        return None
+    for a, ndim in ((xs, 2), (centers, 2), (mu, 1), (dirs, 2)):
+        if not (isinstance(a, types.Array) and a.ndim == ndim and a.dtype == types.float64):
+            return None
+    sig = types.void(lanes, xs, types.intp, types.intp, centers, mu, dirs, types.intp)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        cg = cast(Any, cgutils)  # numba's code-generation helpers are untyped
+        double = llvmir.DoubleType()
+        vec = llvmir.VectorType(double, LANES)
+        i32 = llvmir.IntType(32)
+        i64 = llvmir.IntType(64)
+        sqrt = cg.get_or_insert_function(builder.module, llvmir.FunctionType(vec, [vec]), f"llvm.sqrt.v{LANES}f64")
+        lanes_t, xs_t, _, _, centers_t, mu_t, dirs_t, _ = signature.args
+        lanes_a, xs_a = context.make_array(lanes_t)(context, builder, args[0]), \
+            context.make_array(xs_t)(context, builder, args[1])
+        centers_a, mu_a, dirs_a = (context.make_array(t)(context, builder, v)
+                                   for t, v in zip((centers_t, mu_t, dirs_t), args[4:7]))
+        lo_, nl_, kernel_ = args[2], args[3], args[7]
+        undef = llvmir.Constant(vec, llvmir.Undefined)
+        zeros = llvmir.Constant(llvmir.VectorType(i32, LANES), None)
+
+        def item(t: Any, a: Any, *index: Any) -> Any:
+            return builder.load(cg.get_item_pointer(context, builder, t, a, list(index)))
+
+        def splat(x: Any) -> Any:
+            return builder.shuffle_vector(builder.insert_element(undef, x, i32(0)), undef, zeros)
+
+        def row(j: Any) -> Any:
+            return builder.bitcast(builder.gep(lanes_a.data, [builder.mul(j, i64(LANES))]), vec.as_pointer())
+
+        def norm(a: list[Any]) -> Any:  # √(a₀a₀ + a₁a₁ + a₂a₂), summed left to right
+            s = builder.fadd(builder.fmul(a[0], a[0]), builder.fmul(a[1], a[1]))
+            return builder.call(sqrt, [builder.fadd(s, builder.fmul(a[2], a[2]))])
+
+        last = builder.sub(nl_, i64(1))
+        x = [undef, undef, undef]
+        for ln in range(LANES):
+            pose = builder.add(lo_, builder.select(builder.icmp_signed("<", i64(ln), last), i64(ln), last))
+            for c in range(3):
+                x[c] = builder.insert_element(x[c], item(xs_t, xs_a, pose, i64(c)), i32(ln))
+        centre = [splat(item(mu_t, mu_a, i64(c))) for c in range(3)]
+        d = [builder.fsub(x[c], centre[c]) for c in range(3)]
+        # Pull absurdly far handles back (see MAX_RADIUS), lane by lane.
+        far = norm(d)
+        radius = splat(double(MAX_RADIUS))
+        pull = builder.fcmp_ordered(">", far, radius)
+        s = builder.fdiv(radius, far)
+        pulled = [builder.fmul(d[c], s) for c in range(3)]
+        x = [builder.select(pull, builder.fadd(centre[c], pulled[c]), x[c]) for c in range(3)]
+        d = [builder.select(pull, pulled[c], d[c]) for c in range(3)]
+        n = cg.unpack_tuple(builder, centers_a.shape, 2)[0]
+        r = cg.unpack_tuple(builder, dirs_a.shape, 2)[0]
+        linear = builder.icmp_signed("==", kernel_, i64(KERNEL_LINEAR))
+        with cg.for_range(builder, n) as loop:
+            j = loop.index
+            dist = norm([builder.fsub(x[c], splat(item(centers_t, centers_a, j, i64(c)))) for c in range(3)])
+            cube = builder.fmul(builder.fmul(dist, dist), dist)
+            builder.store(builder.select(linear, dist, cube), row(j), align=8)
+        builder.store(splat(double(1.0)), row(n), align=8)
+        with cg.for_range(builder, r) as loop:
+            i = loop.index
+            u = [splat(item(dirs_t, dirs_a, i, i64(c))) for c in range(3)]
+            v = builder.fadd(builder.fadd(builder.fmul(d[0], u[0]), builder.fmul(d[1], u[1])),
+                             builder.fmul(d[2], u[2]))
+            builder.store(v, row(builder.add(builder.add(n, i64(1)), i)), align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+#: :func:`_basis_lanes_intrinsic` as kernels call it:
+#: ``_basis_lanes(lanes, xs, lo, nl, centers, mu, dirs, kernel)``.
+_basis_lanes = cast("Callable[..., None]", intrinsic(_basis_lanes_intrinsic))
+
+
 @_jit
 def _basis_into(x: Floats, centers: Floats, mu: Floats, dirs: Floats, kernel: int, w: Floats) -> None:
     """The basis at handle ``x`` into ``w`` (n + 1 + r,): φ(‖x − c_j‖), then 1, then (x − μ)·U."""
@@ -769,21 +863,16 @@ def _interpolate_into(x: Floats, centers: Floats, mu: Floats, dirs: Floats, coef
 
 @_jit
 def _interpolate_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs: Floats, coef: Floats,
-                       kernel: int, vals: Floats, basis: Floats, lanes: Floats) -> None:
+                       kernel: int, vals: Floats, lanes: Floats) -> None:
     """:func:`_interpolate_into` for the nl ≤ LANES handles xs[lo:lo + nl] at once.
 
     Fills ``vals`` (k, LANES) with channel c of lane l at ``vals[c, l]`` (structure of
     arrays: a joint's 9 channels are then exactly the orthonormalization's input rows).
-    ``basis`` (LANES, q) and ``lanes`` (q, LANES) are scratch for the basis values of
-    each pose and the same transposed; idle lanes repeat the last pose. The product
-    (:func:`_lanes_product`) rounds exactly as a single query's.
+    ``lanes`` (q, LANES) is scratch for the basis values (:func:`_basis_lanes`); idle
+    lanes repeat the last pose. Basis and product (:func:`_lanes_product`) round exactly
+    as a single query's.
     """
-    q = coef.shape[0]
-    for ln in range(LANES):
-        _basis_into(xs[lo + min(ln, nl - 1)], centers, mu, dirs, kernel, basis[ln])
-    for j in range(q):
-        for ln in range(LANES):
-            lanes[j, ln] = basis[ln, j]
+    _basis_lanes(lanes, xs, lo, nl, centers, mu, dirs, kernel)
     _lanes_product(vals, lanes, coef)
 
 
@@ -848,14 +937,13 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
     q = coef.shape[0]
     m = (k - 3) // 9
     vals = work[:k * LANES].reshape((k, LANES))
-    basis = work[k * LANES:(k + q) * LANES].reshape((LANES, q))
-    lanes = work[(k + q) * LANES:(k + 2 * q) * LANES].reshape((q, LANES))
-    at_w = (k + 2 * q) * LANES
+    lanes = work[k * LANES:(k + q) * LANES].reshape((q, LANES))
+    at_w = (k + q) * LANES
     w = work[at_w:at_w + LANE_ROWS * LANES]
     m33 = work[at_w + LANE_ROWS * LANES:at_w + LANE_ROWS * LANES + 9].reshape((3, 3))
     chain = work[at_w + LANE_ROWS * LANES + 9:at_w + LANE_ROWS * LANES + 9 + 12 * m * LANES]
     worlds = world.shape[0] > 0
-    _interpolate_lanes(xs, lo, nl, centers, mu, dirs, coef, kernel, vals, basis, lanes)
+    _interpolate_lanes(xs, lo, nl, centers, mu, dirs, coef, kernel, vals, lanes)
     if not worlds:
         for ln in range(nl):
             for a in range(3):
@@ -888,7 +976,7 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
 @_jit
 def lanes_work_size(k: int, q: int) -> int:
     """Floats of scratch :func:`_pose_lanes` needs for k channels (m joints) and q basis rows."""
-    return (k + 2 * q + LANE_ROWS) * LANES + 9 + 12 * ((k - 3) // 9) * LANES
+    return (k + q + LANE_ROWS) * LANES + 9 + 12 * ((k - 3) // 9) * LANES
 
 
 # -- packed models ----------------------------------------------------------------------
