@@ -538,7 +538,7 @@ class LayeredRig:
                 continue
             r, sub = rig.masked_poses_at(x)  # the masked joints only: no full pose per layer
             self._compose_into(layer, r, sub, root, rot)
-        return Pose(root, rot)
+        return Pose(root, rot, copy=False)  # made here, tens of megabytes for a take
 
     def _compose_into(self, layer: Layer, r, sub, root, rot) -> None:
         """Compose one layer's (root, masked rotations) into ``root``/``rot`` (single or batched)."""

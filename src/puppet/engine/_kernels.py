@@ -383,6 +383,164 @@ def orthonormalize_lanes(w: Floats, nl: int, method: int, m: Floats) -> int:
     return steps
 
 
+# -- the polar polish in SIMD lanes --------------------------------------------------------
+# Every display and export shows true rotations (Pose.exact_rotations): the polar factor of
+# every joint of every frame, a million matrices for a long take. The matrices come from the
+# paper's iteration, orthogonal to about 1e-3, where a Newton–Schulz step
+# X ← X − X(XᵀX − I)/2 squares the distance from orthogonality (σ² − 1 = ε becomes
+# −3ε²/4 + ε³/4) with multiplies and adds only: 3 steps from 1e-3. It runs LANES matrices
+# side by side in the lane scratch (layout above) and freezes each lane after its own last
+# step, so a matrix's result does not depend on its neighbours. Matrices it cannot serve
+# (far from orthogonal, a reflection, degenerate or non-finite) take the scaled Newton
+# iteration of _polar_into, as every matrix did before; both give the polar factor to
+# rounding (tests/core/test_polish.py: within 1e-12 of _polar_into on every matrix).
+
+#: The lanes serve a matrix X with ‖XᵀX − I‖²_F at most this (every σ² within 0.25 of 1:
+#: at most 5 steps); the rest go to :func:`_polar_into`.
+POLISH_NEAR = 0.0625
+#: A lane stops after the step taken at ‖XᵀX − I‖²_F below this (ε < 1e-10, so that last
+#: step leaves ε ≈ 1e-20: below rounding).
+POLISH_DONE = 1e-20
+#: More steps than any served matrix needs; a lane still going then takes _polar_into.
+POLISH_STEPS = 8
+
+
+@_jit
+def _polish_lanes(w: Floats) -> None:
+    """The nearest rotation of ``w``'s LANES input matrices into its result rows (layout above).
+
+    ``w`` is exactly LANE_ROWS × LANES floats. Afterwards the status row holds 1 where a
+    lane's result is done and −1 where the matrix needs :func:`_polar_into` (its result
+    rows then hold nothing of use).
+    """
+    more = False
+    for ln in range(w.shape[0] // LANE_ROWS):
+        x00, x01, x02 = w[ln], w[LANES + ln], w[2 * LANES + ln]
+        x10, x11, x12 = w[3 * LANES + ln], w[4 * LANES + ln], w[5 * LANES + ln]
+        x20, x21, x22 = w[6 * LANES + ln], w[7 * LANES + ln], w[8 * LANES + ln]
+        w[_OUT + ln], w[_OUT + LANES + ln], w[_OUT + 2 * LANES + ln] = x00, x01, x02
+        w[_OUT + 3 * LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 5 * LANES + ln] = x10, x11, x12
+        w[_OUT + 6 * LANES + ln], w[_OUT + 7 * LANES + ln], w[_OUT + 8 * LANES + ln] = x20, x21, x22
+        # XᵀX − I from the columns' dot products; NaN and inf fail the test below.
+        e00 = _dot3(x00, x10, x20, x00, x10, x20) - 1.0
+        e11 = _dot3(x01, x11, x21, x01, x11, x21) - 1.0
+        e22 = _dot3(x02, x12, x22, x02, x12, x22) - 1.0
+        e01 = _dot3(x00, x10, x20, x01, x11, x21)
+        e02 = _dot3(x00, x10, x20, x02, x12, x22)
+        e12 = _dot3(x01, x11, x21, x02, x12, x22)
+        dist = _fma(e22, e22, _fma(e11, e11, e00 * e00)) + 2.0 * _fma(e12, e12, _fma(e02, e02, e01 * e01))
+        c0, c1, c2 = _cross3(x01, x11, x21, x02, x12, x22)
+        det = _dot3(x00, x10, x20, c0, c1, c2)
+        near = (dist <= POLISH_NEAR) & (det > 0.0)
+        w[_STATUS + ln] = 1.0 if near else -1.0
+        w[_ACTIVE + ln] = 1.0 if near else 0.0
+        more |= near
+    for _it in range(POLISH_STEPS):
+        if not more:
+            break
+        more = False
+        for ln in range(w.shape[0] // LANE_ROWS):
+            x00, x01, x02 = w[_OUT + ln], w[_OUT + LANES + ln], w[_OUT + 2 * LANES + ln]
+            x10, x11, x12 = w[_OUT + 3 * LANES + ln], w[_OUT + 4 * LANES + ln], w[_OUT + 5 * LANES + ln]
+            x20, x21, x22 = w[_OUT + 6 * LANES + ln], w[_OUT + 7 * LANES + ln], w[_OUT + 8 * LANES + ln]
+            # H = (XᵀX − I)/2 (symmetric), then X ← X − X·H.
+            h00 = 0.5 * (_dot3(x00, x10, x20, x00, x10, x20) - 1.0)
+            h11 = 0.5 * (_dot3(x01, x11, x21, x01, x11, x21) - 1.0)
+            h22 = 0.5 * (_dot3(x02, x12, x22, x02, x12, x22) - 1.0)
+            h01 = 0.5 * _dot3(x00, x10, x20, x01, x11, x21)
+            h02 = 0.5 * _dot3(x00, x10, x20, x02, x12, x22)
+            h12 = 0.5 * _dot3(x01, x11, x21, x02, x12, x22)
+            dist = 4.0 * (_fma(h22, h22, _fma(h11, h11, h00 * h00)) + 2.0 * _fma(h12, h12, _fma(h02, h02, h01 * h01)))
+            # The active flag (1 or 0) scales the step: arithmetic, not a select per store
+            # (LLVM makes those masked stores, slow on some machines). Idle lanes stay as they
+            # are; lanes that take _polar_into may turn to NaN here, which nothing reads.
+            act = w[_ACTIVE + ln]
+            going = (act > 0.0) & (dist >= POLISH_DONE)
+            w[_ACTIVE + ln] = 1.0 if going else 0.0
+            more |= going
+            h00, h01, h02, h11, h12, h22 = act * h00, act * h01, act * h02, act * h11, act * h12, act * h22
+            w[_OUT + ln] = x00 - _dot3(x00, x01, x02, h00, h01, h02)
+            w[_OUT + LANES + ln] = x01 - _dot3(x00, x01, x02, h01, h11, h12)
+            w[_OUT + 2 * LANES + ln] = x02 - _dot3(x00, x01, x02, h02, h12, h22)
+            w[_OUT + 3 * LANES + ln] = x10 - _dot3(x10, x11, x12, h00, h01, h02)
+            w[_OUT + 4 * LANES + ln] = x11 - _dot3(x10, x11, x12, h01, h11, h12)
+            w[_OUT + 5 * LANES + ln] = x12 - _dot3(x10, x11, x12, h02, h12, h22)
+            w[_OUT + 6 * LANES + ln] = x20 - _dot3(x20, x21, x22, h00, h01, h02)
+            w[_OUT + 7 * LANES + ln] = x21 - _dot3(x20, x21, x22, h01, h11, h12)
+            w[_OUT + 8 * LANES + ln] = x22 - _dot3(x20, x21, x22, h02, h12, h22)
+    for ln in range(w.shape[0] // LANE_ROWS):
+        # A lane still going after POLISH_STEPS (none the test above admits) takes the exact path.
+        w[_STATUS + ln] = min(w[_STATUS + ln], 1.0 - 2.0 * w[_ACTIVE + ln])
+
+
+@_jit
+def _polish_range(flat: Floats, m: int, start: int, stop: int, traces: Floats, keep: bool) -> None:
+    """True rotations of poses start..stop of ``flat`` (N·m·9: N poses of m joints' 3×3, row-major).
+
+    The lanes hold the same joint of LANES consecutive poses: consecutive frames of a take
+    are close, so the lanes need nearly the same number of steps. ``keep``: write the
+    rotations over ``flat``; and/or their traces into ``traces`` (N·m,) when it has N·m
+    entries (else it is ignored).
+    """
+    w = np.empty(LANE_ROWS * LANES)
+    r = np.empty((3, 3))
+    want_traces = traces.shape[0] * 9 == flat.shape[0]
+    for p0 in range(start, stop, LANES):
+        nl = min(LANES, stop - p0)
+        for j in range(m):
+            for ln in range(LANES):
+                # Idle lanes repeat the last pose (computed, never written).
+                # Unsigned: numba then skips its negative-index fix-up on every access.
+                base = np.uint64(((p0 + min(ln, nl - 1)) * m + j) * 9)
+                for e in range(9):
+                    w[e * LANES + ln] = flat[base + np.uint64(e)]
+            _polish_lanes(w)
+            for ln in range(nl):
+                i = np.uint64((p0 + ln) * m + j)
+                if w[_STATUS + ln] < 0.0:
+                    for e in range(9):
+                        r[e // 3, e % 3] = w[e * LANES + ln]
+                    _polar_into(r)
+                    for e in range(9):
+                        w[_OUT + e * LANES + ln] = r[e // 3, e % 3]
+                if keep:
+                    for e in range(9):
+                        flat[i * np.uint64(9) + np.uint64(e)] = w[_OUT + e * LANES + ln]
+                if want_traces:
+                    # Summed as numpy's trace sums (angle_of takes it from there).
+                    traces[i] = w[_OUT + ln] + w[_OUT + 4 * LANES + ln] + w[_OUT + 8 * LANES + ln]
+
+
+@_jit
+def _polish_serial(flat: Floats, m: int, traces: Floats, keep: bool) -> None:
+    _polish_range(flat, m, 0, flat.shape[0] // (9 * m), traces, keep)
+
+
+@_pjit
+def _polish_parallel(flat: Floats, m: int, traces: Floats, keep: bool) -> None:
+    # Blocks of CHUNK poses on numba's threads: each matrix is done alone, so the result
+    # is the serial one whatever the split.
+    n = flat.shape[0] // (9 * m)
+    for c in prange((n + CHUNK - 1) // CHUNK):
+        _polish_range(flat, m, c * CHUNK, min(n, (c + 1) * CHUNK), traces, keep)
+
+
+def polish_many(mats: Floats, joints: int = 1, traces: Floats | None = None, keep: bool = True) -> None:
+    """The nearest rotation of every matrix of ``mats`` (K, 3, 3), in place when ``keep``.
+
+    ``mats`` holds K / ``joints`` poses of ``joints`` matrices each (a batch of poses
+    flattened; any K matrices with ``joints=1``): the same joint of consecutive poses
+    shares lanes. ``traces`` (K,), if given, receives each rotation's trace (summed as
+    ``np.trace`` sums: :func:`puppet.engine.rotation.angle_of` makes the angle of it).
+    In parallel from ``PARALLEL_FROM`` × ``CHUNK`` matrices, as :func:`orthonormalize_many`.
+    """
+    out = np.empty(0) if traces is None else traces
+    flat = mats.reshape(-1)  # C-contiguous (K, 3, 3): a view
+    if mats.shape[0] < PARALLEL_FROM * CHUNK:
+        _polish_serial(flat, joints, out, keep)
+    else:
+        _polish_parallel(flat, joints, out, keep)
+
 @_jit
 def _orthonormalize_range(mats: Floats, start: int, stop: int, method: int, ok: Flags) -> None:
     """Matrices start..stop of ``mats`` in place, LANES at a time (see :func:`orthonormalize_many`)."""
@@ -419,8 +577,12 @@ def orthonormalize_many(mats: Floats, method: int, ok: Flags) -> None:
 
     In parallel from ``PARALLEL_FROM`` × ``CHUNK`` matrices (a take's worth, e.g. every
     frame of a take made exact for display or export); a single pose's joints stay on
-    the calling thread.
+    the calling thread. "polar" is :func:`polish_many` (``ok`` all True).
     """
+    if method == METHOD_POLAR:
+        polish_many(mats)
+        ok[:] = True
+        return
     if mats.shape[0] < PARALLEL_FROM * CHUNK:
         _orthonormalize_serial(mats, method, ok)
     else:

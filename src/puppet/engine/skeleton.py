@@ -339,9 +339,11 @@ class Pose:
 
     __slots__ = ("root", "rotations")
 
-    def __init__(self, root: ArrayLike, rotations: ArrayLike):
-        root = np.array(root, dtype=np.float64)
-        rotations = np.array(rotations, dtype=np.float64)
+    def __init__(self, root: ArrayLike, rotations: ArrayLike, *, copy: bool = True):
+        # copy=False: arrays just made for this pose are kept as they are (a take's
+        # rotations are tens of megabytes).
+        root = np.array(root, dtype=np.float64, copy=True if copy else None)
+        rotations = np.array(rotations, dtype=np.float64, copy=True if copy else None)
         if root.shape[-1:] != (3,):
             raise ValueError(f"pose: root must have shape (3,) or (N, 3), got {root.shape}")
         if rotations.ndim < 3 or rotations.shape[-2:] != (3, 3):
@@ -382,9 +384,26 @@ class Pose:
         from . import _kernels
 
         rot = np.array(self.rotations, dtype=np.float64, order="C")  # a copy, polished in place
+        _kernels.polish_many(rot.reshape(-1, 3, 3), rot.shape[-3])
+        return Pose(self.root.copy(), rot, copy=False)
+
+    def exact_angles(self) -> np.ndarray:
+        """Each joint's rotation angle (radians, [0, π]) of :meth:`exact_rotations`, shape (m,) or (N, m).
+
+        Equal to ``rotation.angle_of(self.exact_rotations().rotations)`` bit for bit, in one
+        pass that keeps no matrices (what angle curves of a whole take need: the take view,
+        ``puppet plot``).
+        """
+        from . import _kernels
+        from .rotation import angle_of_trace
+
+        rot = np.ascontiguousarray(self.rotations, dtype=np.float64)
+        if not rot.flags.writeable:  # one compiled signature: the kernel's matrices are writable (not written)
+            rot = rot.copy()
         flat = rot.reshape(-1, 3, 3)
-        _kernels.orthonormalize_many(flat, _kernels.METHOD_POLAR, np.empty(flat.shape[0], dtype=np.bool_))
-        return Pose(self.root, rot)
+        traces = np.empty(flat.shape[0])
+        _kernels.polish_many(flat, rot.shape[-3], traces, keep=False)
+        return angle_of_trace(traces.reshape(rot.shape[:-2]))
 
     def __repr__(self) -> str:
         shape = f"batch of {len(self)}" if self.batched else f"{self.rotations.shape[0]} joints"

@@ -273,11 +273,9 @@ def angle_curves(take, rig=None, fps: float = 30, progress=None):
     exports). Frames are at ``fps`` (the recorded samples for a one-sample take); times
     are seconds from the first sample.
     """
-    from ..engine import rotation
-
     def curves(r, prog):
         poses = _poses(take, r, fps if len(take) >= 2 else None, prog)
-        return np.degrees(rotation.angle_of(poses.exact_rotations().rotations))
+        return np.degrees(poses.exact_angles())  # the take view's curves, bit for bit
 
     if len(take) >= 2:
         ft = take.frame_times(fps) - take.times[0]

@@ -203,4 +203,4 @@ def _placed(root: np.ndarray, rotations: np.ndarray, placements: np.ndarray | No
     """Character-frame poses placed on the ground by the take's placements (if any)."""
     if placements is not None:
         root, rotations = place_root(placements, root, rotations)
-    return Pose(root, rotations)
+    return Pose(root, rotations, copy=False)  # made here, tens of megabytes for a take

@@ -30,7 +30,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..engine import rotation
 from ..errors import PuppetError
 
 if TYPE_CHECKING:
@@ -236,11 +235,13 @@ class TakeView:
             self.distorted = tuple(j for j in rig.skeleton.joints if j in names)
         else:
             self.distorted = rig.unconverged
-        # The pose every display and export shows (true rotations; see Pose.exact_rotations).
-        poses = raw.exact_rotations()
-        self.angles = np.degrees(rotation.angle_of(poses.rotations))
+        # The pose every display and export shows (true rotations; see Pose.exact_rotations):
+        # its angles in one pass that keeps no matrices (as puppet plot draws them), and the
+        # true rotations themselves only at the ghost frames (each matrix is polished alone,
+        # so they are those of the whole take's exact_rotations bit for bit).
+        self.angles = np.degrees(raw.exact_angles())
         self.frames = ghost_frames(len(self.angles), self.count)
-        self.ghosts = rig.skeleton.world(poses[self.frames])
+        self.ghosts = rig.skeleton.world(raw[self.frames].exact_rotations())
         self.problem = ""
         self.layers, self.rate = (), 0.0  # a layered take's, set by update_take
         self.seconds = time.perf_counter() - t0
