@@ -70,7 +70,11 @@ def test_a_take_sized_batch_in_parallel_equals_the_serial_one_exactly(rng, metho
     code = {"paper": _kernels.METHOD_PAPER, "polar": _kernels.METHOD_POLAR}[method]
     serial, parallel = mats.copy(), mats.copy()
     ok_s, ok_p = np.empty(n, dtype=np.bool_), np.empty(n, dtype=np.bool_)
-    _kernels._orthonormalize_serial(serial, code, ok_s)
+    if method == "polar":  # the polar polish in lanes (tests/core/test_polish.py)
+        _kernels._polish_serial(serial.reshape(-1), 1, np.empty(0), True)
+        ok_s[:] = True
+    else:
+        _kernels._orthonormalize_serial(serial, code, ok_s)
     _kernels.orthonormalize_many(parallel, code, ok_p)
     assert np.array_equal(serial, parallel)
     assert np.array_equal(ok_s, ok_p)
