@@ -668,7 +668,9 @@ class LayeredRig:
         return lr
 
     def copy(self) -> LayeredRig:
-        lr = LayeredRig.from_dict(self.to_dict())
+        """The same layers (each rig copied, :meth:`puppet.Rig.copy`) on the same skeleton."""
+        layers = [Layer(x.name, x.rig.copy(), x.mode, x.source, x.muted, x.color, x.walk) for x in self._layers]
+        lr = LayeredRig(self.skeleton, layers, name=self.name)
         lr.solo = self.solo
         return lr
 

@@ -879,7 +879,20 @@ class Rig:
         return rig
 
     def copy(self) -> Rig:
-        return Rig.from_dict(self.to_dict(), skeleton=self.skeleton)
+        """The same keys, settings, mask and IK on the same skeleton, without listeners.
+
+        The keys are shared, not written out and read back: a rig replaces its key arrays
+        and poses at every change, never changes them in place. So a copy costs a few
+        microseconds, and a thread that must not see the rig change under it (the live
+        loop's reader, the viewer's take view) gets its own at every edit.
+        """
+        rig = Rig(self.skeleton, self._kernel, self._method, self._smoothing, self.name)
+        rig._positions = self._positions
+        rig._poses = list(self._poses)
+        rig._ik, rig._ik_index = self._ik, self._ik_index
+        rig._mask = self._mask
+        rig._changed()
+        return rig
 
 
 def _character_file(ch: dict[str, Any], source: object, keys: Any) -> Skeleton:
