@@ -148,8 +148,10 @@ def test_window_panel_draws_the_curves_while_a_key_is_dragged(xdisplay, path):
         ed = win.editor
         record(ed, path[::6])
         win.frame(1 / 60)
+        assert ed.take_view.background  # the window evaluates the take on its own thread
+        assert ed.take_view.settle(60.0)
+        win.frame(1 / 60)
         assert "take curve" in win.panel.rects
-        before = ed.take_view.evaluations
         key = ed.rig.keys[1].position
         start = np.asarray(win.camera.project(key, win.view_size)) + win.view_rect[:2]
         win.on_cursor_pos(win.window, *start)
@@ -159,8 +161,12 @@ def test_window_panel_draws_the_curves_while_a_key_is_dragged(xdisplay, path):
             win.frame(1 / 60)
         assert ed.dragging == "key"
         assert ed.take_view.before is not None
+        assert ed.take_view.settle(60.0)
+        win.frame(1 / 60)
         assert np.abs(ed.take_view.angles - ed.take_view.before).max() > 0.1
-        assert ed.take_view.evaluations >= before + 3
+        # What is shown is the rig as it is now (the newest revision), not an older one.
+        now = ed.rig.poses_at(ed.playback.path).exact_rotations()
+        np.testing.assert_array_equal(ed.take_view.angles, np.degrees(rotation.angle_of(now.rotations)))
         win.on_mouse_button(win.window, 0, glfw.RELEASE, 0)
         win.frame(1 / 60)
         assert ed.take_view.before is None

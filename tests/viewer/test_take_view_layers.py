@@ -216,8 +216,9 @@ def test_window_redraws_a_layered_take_while_a_key_of_the_selected_layer_is_drag
     win = ViewerWindow(ed, size=(860, 540), samples=0, visible=False)
     try:
         win.frame(1 / 60)
+        assert ed.take_view.background and ed.take_view.settle(60.0)
+        win.frame(1 / 60)
         assert "take curve" in win.panel.rects and ed.take_view.samples == len(Frames(take, take_rate(take), lr))
-        before = ed.take_view.evaluations
         old = ed.take_view.angles.copy()
         key = ed.rig.keys[1].position
         start = np.asarray(win.camera.project(key, win.view_size)) + win.view_rect[:2]
@@ -227,8 +228,9 @@ def test_window_redraws_a_layered_take_while_a_key_of_the_selected_layer_is_drag
             win.on_cursor_pos(win.window, *(start + s * np.array([50.0, -30.0])))
             win.frame(1 / 60)
         assert ed.dragging == "key" and ed.take_view.before is not None
-        assert ed.take_view.evaluations >= before + 2
         win.on_mouse_button(win.window, 0, glfw.RELEASE, 0)
+        win.frame(1 / 60)
+        assert ed.take_view.settle(60.0)
         win.frame(1 / 60)
         sk = lr.skeleton
         driven = [sk.index(j) for j in lr.layer("left arm").mask]
@@ -252,6 +254,8 @@ def test_window_names_a_layer_the_take_has_no_track_for(xdisplay, take):
     ed.set_key()
     win = ViewerWindow(ed, size=(860, 540), samples=0, visible=False)
     try:
+        win.frame(1 / 60)
+        assert ed.take_view.settle(60.0)
         win.frame(1 / 60)
         assert ed.take_view.angles is None
         assert "head" in ed.take_view.problem and "take problem" in win.panel.rects

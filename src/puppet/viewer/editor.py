@@ -339,7 +339,10 @@ class Editor(LayerEditing):
         along its own track, composited as the exporters composite; a recorded path: the
         selected layer along it, the other layers at their handles now. Not while
         recording (the path is still growing) nor for a walking body (its path is in the
-        world, its rig evaluates in the body's frame).
+        world, its rig evaluates in the body's frame). The view evaluates a copy of the
+        rigs taken now, so the rigs here keep the handle's convergence report, and a window
+        can run the evaluation on a thread of its own (:meth:`TakeView.start
+        <puppet.viewer.take_view.TakeView.start>`) while the rigs go on being edited here.
         """
         view = self.take_view
         if self.playback.state == "recording" or self.walking is not None:
@@ -348,24 +351,14 @@ class Editor(LayerEditing):
         holding = self.dragging == "key"
         take = self.playback.shown_take()
         if take is not None and take.tracks is not None:
-            changed = view.update_take(self.layered, take, holding=holding)
+            view.update_take(self.layered, take, holding=holding)
         elif len(self.playback.path) < 2:
             view.clear()
-            return
         elif self.single_layer:
-            changed = view.update(self.rig, self.playback.path, holding=holding)
+            view.update(self.rig, self.playback.path, holding=holding)
         else:
             held = {x.name: self._handles[x] for x in self.layered.layers if x is not self.layer}
-            changed = view.update(self.layered, self.playback.path, holding=holding, layer=self.layer.name,
-                                  held=held)
-        if changed:
-            # The batch left the take's convergence on the rigs; the panel shows the handles'.
-            if self.single_layer:
-                self.rig.world_at(self.handle)
-            else:
-                for x in self.layered.active():
-                    if len(x.rig) and not x.walk:
-                        x.rig.masked_at(self._handles[x])
+            view.update(self.layered, self.playback.path, holding=holding, layer=self.layer.name, held=held)
 
     # -- undo -----------------------------------------------------------------------
     def _snapshot(self) -> _Snapshot:

@@ -25,13 +25,14 @@ panel draws the curves.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..engine import rotation
 from ..errors import PuppetError
+from .background import Job, LatestWins, run_here
 
 if TYPE_CHECKING:
     from ..engine.skeleton import Pose
@@ -44,6 +45,7 @@ GHOST_COLOR = (0.22, 0.42, 0.95)    # blue: unlike the pink handle/path and the 
 CURVE_COLOR = (0.22, 0.42, 0.95, 1.0)
 BEFORE_COLOR = (0.55, 0.55, 0.6, 1.0)
 NOW_MARK_COLOR = (1.0, 0.36, 0.68, 1.0)
+UPDATING_COLOR = (0.95, 0.75, 0.3, 1.0)  # amber: what is shown is being brought up to date
 #: Points a curve is drawn with (the take is resampled to this many columns).
 CURVE_POINTS = 400
 #: The fastest frame rate a layered take is evaluated at (the exporters' own limit).
@@ -130,9 +132,95 @@ class TakeView:
         self.seconds = 0.0
         self.cpu_seconds = 0.0
         self.evaluations = 0
-        self._seen: tuple | None = None
         self._rate: tuple | None = None  # (take, its length, take_rate(take))
+        # Scheduling: every state asked for (rig revision, path or take) gets a number; the
+        # view shows the newest result, never an older one after a newer one.
+        self._wanted: tuple | None = None  # the newest state asked for (None: nothing to show)
+        self._wanted_seq = 0
+        self._shown_seq = 0
+        self._worker: LatestWins | None = None
+        self._holding = False
 
+    # -- scheduling -----------------------------------------------------------------------
+    def start(self, on_result: Callable[[], object] | None = None) -> None:
+        """Evaluate on a background thread from now on (the window does; see :attr:`updating`).
+
+        :meth:`update` and :meth:`update_take` then only snapshot the rig (a copy, µs) and
+        hand the evaluation to the thread; the newest state wins over one still waiting, and
+        each call shows the newest finished result. ``on_result`` is called on that thread
+        whenever a result is ready (e.g. to wake a window that sleeps until an event).
+        """
+        if self._worker is None:
+            self._worker = LatestWins("puppet-take-view", on_result)
+
+    def close(self) -> None:
+        """Stop the background thread (the evaluation running ends at its next stage) and join it."""
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            worker.close()
+
+    @property
+    def background(self) -> bool:
+        """Evaluations run on the background thread (:meth:`start`)."""
+        return self._worker is not None
+
+    @property
+    def thread_alive(self) -> bool:
+        return self._worker is not None and self._worker.alive
+
+    @property
+    def updating(self) -> bool:
+        """The rig or the take changed and its evaluation has not finished: what is shown is older."""
+        return self._shown_seq < self._wanted_seq
+
+    @property
+    def ready(self) -> bool:
+        """A finished evaluation waits to be shown (by the next :meth:`update` / :meth:`update_take`)."""
+        return self._worker is not None and self._worker.ready
+
+    def settle(self, timeout: float | None = None) -> bool:
+        """Wait for the background evaluation of the newest state and show it; True when up to date."""
+        if self._worker is not None:
+            self._worker.wait(timeout)
+            self._collect()
+        return not self.updating
+
+    def _request(self, seen: tuple, job: Callable[[Job], object]) -> bool:
+        """Ask for state ``seen`` to be evaluated by ``job``; True if a newer evaluation is shown now."""
+        self._wanted = seen
+        self._wanted_seq += 1
+        if self._worker is None:
+            return self._adopt_all(run_here(self._wanted_seq, job))
+        self._worker.submit(self._wanted_seq, job)
+        return self._collect()
+
+    def _collect(self) -> bool:
+        """Show the newest result the background thread finished, if any; True if it was an evaluation."""
+        return self._worker is not None and self._adopt_all(self._worker.results())
+
+    def _adopt_all(self, results: list[tuple[int, Any]]) -> bool:
+        changed = False
+        for seq, shown in results:
+            if isinstance(shown, BaseException):
+                raise shown  # a failure on the background thread is this thread's
+            if seq > self._shown_seq:  # an older state's result never replaces a newer one's
+                self._adopt(shown)
+                self._shown_seq = seq
+                changed = shown.angles is not None
+        return changed
+
+    def _adopt(self, shown: TakeView) -> None:
+        """Show what ``shown`` (a view filled by a job, :meth:`_show`) holds."""
+        self.angles, self.ghosts, self.frames = shown.angles, shown.ghosts, shown.frames
+        self.distorted, self.problem = shown.distorted, shown.problem
+        self.layers, self.rate = shown.layers, shown.rate
+        self.seconds, self.cpu_seconds = shown.seconds, shown.cpu_seconds
+        if shown.angles is not None:
+            self.evaluations += 1
+        if self.before is None and self._holding and self.angles is not None:
+            self.before = self.angles  # the drag began before anything was shown
+
+    # -- what is shown --------------------------------------------------------------------
     @property
     def samples(self) -> int:
         return 0 if self.angles is None else len(self.angles)
@@ -144,9 +232,16 @@ class TakeView:
         self.problem = ""
         self.layers = ()
         self.rate = 0.0
-        self._seen = None
+        if self._wanted is not None:
+            # Nothing to show from now: a result still being evaluated must not appear.
+            self._wanted = None
+            self._wanted_seq += 1
+            self._shown_seq = self._wanted_seq
+            if self._worker is not None:
+                self._worker.supersede(self._wanted_seq)
 
     def _hold(self, holding: bool) -> None:
+        self._holding = holding
         if holding and self.before is None and self.angles is not None:
             self.before = self.angles
         elif not holding:
@@ -160,13 +255,14 @@ class TakeView:
 
     def update(self, rig, path, holding: bool = False, *, layer: str | None = None,
                held: Mapping[str, np.ndarray] | None = None) -> bool:
-        """Re-evaluate if the rig or the path changed since last time; True if it did.
+        """Re-evaluate if the rig or the path changed since last time; True if what is shown changed.
 
         ``path`` (N, 3) is the take's handle path (metres, the rig's frame). While
         ``holding`` (a key is being dragged), :attr:`before` keeps the curves from when
         it began. ``rig`` is a :class:`puppet.Rig`, or a :class:`puppet.layers.LayeredRig`
         whose layer ``layer`` (name) follows ``path`` while every other layer holds its
-        handle in ``held`` (name → (3,) metres).
+        handle in ``held`` (name → (3,) metres). On the background thread (:meth:`start`)
+        the evaluation of a change is handed on and an earlier finished one may be shown.
         """
         from ..layers import LayeredRig
 
@@ -182,23 +278,13 @@ class TakeView:
         else:
             state = rig.revision
         seen = (id(rig), state, len(path), path[0].tobytes(), path[-1].tobytes())
-        if seen == self._seen:
-            return False
-        t0, c0 = time.perf_counter(), time.process_time()
-        if layered:
-            n = len(path)
-            handles = {x.name: (path if x.name == layer else np.tile(
-                np.asarray(others.get(x.name, path[0]), dtype=np.float64).reshape(1, 3), (n, 1)))
-                for x in rig.layers}
-            raw = rig.poses_at(handles)
-        else:
-            raw = rig.poses_at(path)
-        self._show(raw, rig, t0, c0)
-        self._seen = seen
-        return True
+        if seen == self._wanted:
+            return self._collect()
+        # The job's own copies: the GUI thread goes on editing the rig (and a recorder the path).
+        return self._request(seen, _path_job(rig.copy(), path.copy(), layer, others, self.count))
 
     def update_take(self, rig: LayeredRig, take: Take, holding: bool = False) -> bool:
-        """A layered take: every layer of ``rig`` along its own track of ``take``; True if re-evaluated.
+        """A layered take: every layer of ``rig`` along its own track of ``take``; True if what is shown changed.
 
         The poses are :meth:`puppet.takes.Take.poses` with ``rig`` at :func:`take_rate`,
         the call the exporters make (so the view is what BVH, glTF and CSV would hold).
@@ -211,21 +297,9 @@ class TakeView:
         if take.tracks is None or len(take) < 2 or rate <= 0 or not any(len(x.rig) for x in rig.active()):
             return self._nothing()
         seen = (id(rig), rig.revision, id(take), len(take), rate)
-        if seen == self._seen:
-            return False
-        t0, c0 = time.perf_counter(), time.process_time()
-        try:
-            raw = take.poses(rig=rig, fps=rate)
-        except PuppetError as err:
-            self._nothing()
-            self.problem = str(err)
-            self._seen = seen
-            return False
-        self._show(raw, rig, t0, c0)
-        self.layers = tuple(x.name for x in rig.active())
-        self.rate = rate
-        self._seen = seen
-        return True
+        if seen == self._wanted:
+            return self._collect()
+        return self._request(seen, _take_job(rig.copy(), take, rate, self.count))
 
     def _show(self, raw: Pose, rig, t0: float, c0: float) -> None:
         """Keep the angles and ghosts of ``raw`` (the batch just evaluated)."""
@@ -254,6 +328,51 @@ class TakeView:
         return int(np.argmax(self.angles.max(axis=0) - self.angles.min(axis=0)))
 
 
+def _path_job(rig, path: np.ndarray, layer: str | None, held: dict, count: int) -> Callable[[Job], None]:
+    """The evaluation of :meth:`TakeView.update` on its own copies (any thread)."""
+    from ..layers import LayeredRig
+
+    def run(job: Job) -> None:
+        t0, c0 = time.perf_counter(), time.process_time()
+        if isinstance(rig, LayeredRig):
+            n = len(path)
+            handles = {x.name: (path if x.name == layer else np.tile(
+                np.asarray(held.get(x.name, path[0]), dtype=np.float64).reshape(1, 3), (n, 1)))
+                for x in rig.layers}
+            raw = rig.poses_at(handles)
+        else:
+            raw = rig.poses_at(path)
+        if job.superseded():
+            return  # a newer state came while the batch ran: its job is next
+        shown = TakeView(count)
+        shown._show(raw, rig, t0, c0)
+        job.publish(shown)
+
+    return run
+
+
+def _take_job(rig: LayeredRig, take: Take, rate: float, count: int) -> Callable[[Job], None]:
+    """The evaluation of :meth:`TakeView.update_take` on its own copy of the rig (any thread)."""
+
+    def run(job: Job) -> None:
+        t0, c0 = time.perf_counter(), time.process_time()
+        shown = TakeView(count)
+        try:
+            raw = take.poses(rig=rig, fps=rate)
+        except PuppetError as err:
+            shown.problem = str(err)
+            job.publish(shown)
+            return
+        if job.superseded():
+            return
+        shown._show(raw, rig, t0, c0)
+        shown.layers = tuple(x.name for x in rig.active())
+        shown.rate = rate
+        job.publish(shown)
+
+    return run
+
+
 def curve_points(values: np.ndarray, lo: float, hi: float, x0: float, y0: float, width: float,
                  height: float, points: int = CURVE_POINTS) -> list[tuple[float, float]]:
     """Screen points of a curve: ``values`` resampled to ``points`` columns over the box.
@@ -280,12 +399,19 @@ def draw_panel(imgui, editor, width: float, rects: dict | None = None) -> None:
     whole take with the rig now, the curve from before the drag in grey, and the
     playback time as a pink line. ``rects`` receives the plot's screen rectangle
     (``"take curve"``) for tests, or ``"take problem"`` when a layered take cannot be shown
-    (:attr:`TakeView.problem`, drawn in red instead).
+    (:attr:`TakeView.problem`, drawn in red instead), and ``"take updating"`` while the
+    view is being brought up to date (:attr:`TakeView.updating`).
     """
     view = editor.take_view
     dim = (0.55, 0.55, 0.6, 1.0)
     if view.angles is None:
-        if view.problem:
+        if view.updating:
+            imgui.separator_text("Whole take")
+            imgui.text_colored(UPDATING_COLOR, "evaluating the whole take...")
+            if rects is not None:
+                mn, mx = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+                rects["take updating"] = (mn.x, mn.y, mx.x, mx.y)
+        elif view.problem:
             imgui.separator_text("Whole take")
             imgui.push_text_wrap_pos(imgui.get_cursor_pos_x() + width)
             imgui.text_colored((0.95, 0.3, 0.25, 1.0), view.problem)
@@ -297,6 +423,12 @@ def draw_panel(imgui, editor, width: float, rects: dict | None = None) -> None:
     sk = editor.skeleton
     imgui.separator_text("Whole take")
     imgui.text_colored(dim, f"{view.samples:,} poses re-evaluated in {view.seconds * 1e3:.1f} ms")
+    if view.updating:
+        # The evaluation runs beside the window (TakeView.start): say that what is shown is older.
+        imgui.text_colored(UPDATING_COLOR, "updating to the rig now... (shown: the last finished)")
+        if rects is not None:
+            mn, mx = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+            rects["take updating"] = (mn.x, mn.y, mx.x, mx.y)
     if view.layers:
         imgui.text_colored(dim, f"{len(view.layers)} layers composited at {view.rate:.0f} Hz, "
                                 "as the exports are")

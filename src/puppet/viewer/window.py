@@ -139,6 +139,8 @@ class ViewerWindow:
         self.actions = Actions(self)
         self._keymap = keymap(glfw)
         self._scene: tuple[tuple, object] | None = None  # (state key, scene) last drawn, for picking
+        #: the editors' whole-take views this window evaluates in the background (closed with it)
+        self._take_views: list = []
         self.panel = None
         if gui:
             from .gui import Panel
@@ -365,6 +367,7 @@ class ViewerWindow:
         if dt is None:
             dt = min(now - self._time, 0.25)
         self._time = now
+        self._background(self.editor.take_view)
         self.editor.update(dt)
         for hook in self.on_frame:
             hook(dt)
@@ -394,6 +397,17 @@ class ViewerWindow:
         spent = glfw.get_time() - now
         # Smoothed, so the panel's number is readable (and not one slow first frame).
         self.frame_time = spent if self.frame_time == 0 else 0.8 * self.frame_time + 0.2 * spent
+
+    def _background(self, view) -> None:
+        """Evaluate ``view`` (an editor's :class:`~puppet.viewer.take_view.TakeView`) off this thread.
+
+        A whole take is 72,000 poses for 10 minutes at 120 Hz, more than a frame's time to
+        evaluate: in the frame, dragging a key would drop the window to a few frames a
+        second. The view's thread wakes the event loop when a result is ready.
+        """
+        if not view.background:
+            view.start(on_result=self.glfw.post_empty_event)
+            self._take_views.append(view)
 
     def _state_key(self) -> tuple:
         # Poses are replaced, never changed in place, so identity tells a new pose.
@@ -461,13 +475,15 @@ class ViewerWindow:
             if self.animating or self._pending_frames > 0:
                 glfw.poll_events()
             else:
-                glfw.wait_events_timeout(0.5)
+                glfw.wait_events_timeout(0.5)  # the take view's thread wakes it with a result
             if glfw.window_should_close(self.window):
                 self.on_close(self.window)
                 if not self.should_quit:
                     self._wake()
                     continue
                 break
+            if self.editor.take_view.ready:
+                self._wake()  # show the whole take's new evaluation (and settle imgui after it)
             if self.animating or self._pending_frames > 0:
                 self._pending_frames = max(self._pending_frames - 1, 0)
                 self.frame()
@@ -475,6 +491,9 @@ class ViewerWindow:
 
     def close(self) -> None:
         glfw = self.glfw
+        for view in self._take_views:
+            view.close()  # joins the thread: an evaluation running ends at its next stage
+        self._take_views = []
         if self.panel is not None:
             self.panel.shutdown()
             self.panel = None
