@@ -51,6 +51,27 @@ def test_a_job_waiting_is_replaced_by_a_newer_one_and_the_running_one_hears_of_i
     assert not w.alive
 
 
+def test_a_job_waiting_for_the_state_to_rest_hears_of_a_newer_one():
+    started, rested = threading.Event(), []
+
+    def preview_then_rest(job):
+        job.publish("preview")
+        started.set()
+        rested.append(job.rests(60.0))  # returns as soon as a newer job comes, not after a minute
+        if rested[-1]:
+            job.publish("whole")
+
+    w = LatestWins("test-latest")
+    try:
+        w.submit(1, preview_then_rest)
+        assert started.wait(30.0)
+        w.submit(2, lambda job: (job.publish("next"), rested.append(job.rests(0.0))))
+        assert w.wait(30.0)
+        assert w.results() == [(1, "preview"), (2, "next")] and rested == [False, True]
+    finally:
+        w.close()
+
+
 def test_a_failure_on_the_thread_is_handed_back_and_close_ends_a_running_job():
     w = LatestWins("test-latest")
     w.submit(1, lambda job: 1 / 0)
@@ -270,3 +291,45 @@ def test_window_shows_a_layered_take_s_newest_revision_after_a_drag(xdisplay):
     finally:
         win.close()
     assert not ed.take_view.thread_alive
+
+
+# -- the preview ------------------------------------------------------------------------------
+
+
+def test_a_preview_draws_the_whole_take_s_curve_and_ghosts_from_a_few_samples(wave):
+    from puppet.viewer.background import run_here
+    from puppet.viewer.take_view import PREVIEW_MIN, _path_job, curve_points, preview_samples
+
+    n = 3 * PREVIEW_MIN + 17
+    path = _path(n)
+    (s1, preview), (s2, full) = run_here(1, _path_job(wave.copy(), path, None, {}, 5, True))
+    assert s1 == s2 == 1 and preview.preview and not full.preview
+    np.testing.assert_array_equal(preview.at, preview_samples(n))
+    assert preview.samples == len(preview.at) < n / 8 and preview.total == full.total == full.samples == n
+    np.testing.assert_array_equal(preview.angles, full.angles[preview.at])  # the same poses, bit for bit
+    np.testing.assert_array_equal(preview.frames, full.frames)
+    np.testing.assert_array_equal(preview.ghosts, full.ghosts)
+    for j in range(len(wave.skeleton)):  # the curve drawn from the preview is the whole take's
+        drawn = curve_points(preview.angles[:, j], 0.0, 90.0, 0.0, 0.0, 300.0, 70.0, at=preview.at, total=n)
+        np.testing.assert_allclose(drawn, curve_points(full.angles[:, j], 0.0, 90.0, 0.0, 0.0, 300.0, 70.0),
+                                   rtol=0, atol=1e-9)
+    # Short takes need no preview; a view evaluated on this thread never shows one.
+    assert len(run_here(2, _path_job(wave.copy(), path[:PREVIEW_MIN], None, {}, 5, True))) == 1
+    assert len(run_here(3, _path_job(wave.copy(), path, None, {}, 5, False))) == 1
+
+
+def test_a_layered_take_s_preview_is_the_exporters_poses_at_its_frames():
+    from puppet.benchmarks.core import layered_humanoid
+    from puppet.takes.layered import Track
+    from puppet.viewer.background import run_here
+    from puppet.viewer.take_view import _take_job, take_rate
+
+    _, lr = layered_humanoid()
+    n = 12_000
+    t = np.arange(n) / 120.0
+    take = Take.from_tracks(lr, [Track("body", t, _path(n)), Track("left arm", t + 1 / 360, _path(n) + [0.4, 0.1, 0]),
+                                 Track("right arm", t + 2 / 360, _path(n) - [0.4, -0.1, 0])])
+    (_, preview), (_, full) = run_here(1, _take_job(lr.copy(), take, take_rate(take), 5, True))
+    assert preview.preview and preview.layers == full.layers == tuple(lr.names) and preview.rate == full.rate
+    np.testing.assert_array_equal(preview.angles, full.angles[preview.at])
+    np.testing.assert_array_equal(preview.ghosts, full.ghosts)

@@ -31,12 +31,16 @@ class Job:
         ``superseded(seq) -> bool``, the worker's.
     publish : callable
         ``publish(seq, result)``, the worker's.
+    newer : callable, optional
+        ``newer(seq, timeout) -> bool``: waits for a newer job (the worker's; default none comes).
     """
 
-    def __init__(self, seq: int, superseded: Callable[[int], bool], publish: Callable[[int, Any], None]):
+    def __init__(self, seq: int, superseded: Callable[[int], bool], publish: Callable[[int, Any], None],
+                 newer: Callable[[int, float], bool] = lambda seq, timeout: False):
         self.seq = seq
         self._superseded = superseded
         self._publish = publish
+        self._newer = newer
 
     def superseded(self) -> bool:
         """A newer job is waiting, or the worker is closing: stop at the next chance."""
@@ -45,6 +49,10 @@ class Job:
     def publish(self, result: Any) -> None:
         """Hand ``result`` to the caller now (a job may publish several, e.g. a preview first)."""
         self._publish(self.seq, result)
+
+    def rests(self, seconds: float) -> bool:
+        """Wait up to ``seconds`` for a newer job; True if none came (what the job is for has rested)."""
+        return seconds <= 0 or not self._newer(self.seq, seconds)
 
 
 def run_here(seq: int, fn: Callable[[Job], object]) -> list[tuple[int, Any]]:
@@ -103,6 +111,7 @@ class LatestWins:
             self._newest = max(self._newest, seq)
             if self._pending is not None and self._pending[0] < seq:
                 self._pending = None
+            self._cond.notify_all()
 
     def results(self) -> list[tuple[int, Any]]:
         """The (seq, result) published since the last call, oldest first (an exception is a result too)."""
@@ -149,6 +158,10 @@ class LatestWins:
         with self._cond:
             return self._stop or self._newest > seq
 
+    def _newer(self, seq: int, timeout: float) -> bool:
+        with self._cond:
+            return self._cond.wait_for(lambda: self._stop or self._newest > seq, timeout)
+
     def _publish(self, seq: int, result: Any) -> None:
         with self._cond:
             if self._stop:
@@ -167,7 +180,7 @@ class LatestWins:
                 seq, fn = self._pending
                 self._pending, self._running = None, seq
             try:
-                fn(Job(seq, self._superseded, self._publish))
+                fn(Job(seq, self._superseded, self._publish, self._newer))
             except BaseException as err:  # handed to the caller, who raises it on its own thread
                 self._publish(seq, err)
             finally:

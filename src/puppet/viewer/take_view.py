@@ -20,6 +20,18 @@ own recording) drives the layer it was recorded for while the others hold. What 
 The view has no GL and no imgui of its own state: the editor updates it once per frame
 (:meth:`puppet.viewer.editor.Editor.update`), the scene carries the ghosts, and the
 panel draws the curves.
+
+A whole take takes longer than a frame (72,000 samples: about 0.4 s of CPU), so the
+window evaluates it on a thread of its own (:meth:`TakeView.start`,
+:class:`puppet.viewer.background.LatestWins`): each change of the rig hands that thread
+a copy of the rig; a state still waiting is replaced by a newer one, and what is shown is
+the newest finished result, never an older one after a newer. For a long take the
+thread first evaluates a **preview** — only the samples the panel's curve is drawn
+through and the ghosts' frames (:func:`preview_samples`, about 800 poses), which draws
+the very curve and ghosts of the whole take — so the view follows a dragged key every
+frame; the whole take (its range, the joints distorted anywhere) follows once the rig
+has rested for :data:`REST` seconds. Without :meth:`TakeView.start` (tests, scripts,
+``puppet bench``) every update evaluates the whole take at once.
 """
 
 from __future__ import annotations
@@ -50,6 +62,13 @@ UPDATING_COLOR = (0.95, 0.75, 0.3, 1.0)  # amber: what is shown is being brought
 CURVE_POINTS = 400
 #: The fastest frame rate a layered take is evaluated at (the exporters' own limit).
 MAX_RATE = 1000.0
+#: Takes longer than this (samples) get a preview first on the background thread: the
+#: samples the curve is drawn through and the ghosts' frames (:func:`preview_samples`).
+PREVIEW_MIN = 4 * 2 * CURVE_POINTS
+#: After a preview, the whole take is evaluated once the rig has not changed for this
+#: long (seconds): while a key is dragged the rig changes every frame, and a whole take
+#: begun then would take the window's CPU for nothing (the next frame supersedes it).
+REST = 0.25
 
 
 def take_rate(take: Take) -> float:
@@ -73,6 +92,18 @@ def ghost_frames(n: int, count: int = GHOST_COUNT) -> np.ndarray:
     if n <= 0 or count <= 0:
         return np.zeros(0, dtype=np.int64)
     return np.unique(np.round(np.linspace(0, n - 1, min(count, n))).astype(np.int64))
+
+
+def preview_samples(n: int, points: int = CURVE_POINTS) -> np.ndarray:
+    """The samples (sorted indices) a curve of a take of n samples is drawn through: a preview's.
+
+    :func:`curve_points` draws ``points`` columns, each interpolated between the two
+    samples either side of it; evaluating just those gives the very curve the whole
+    take draws (its range and the joints "distorted somewhere" can differ: they are
+    the whole take's).
+    """
+    cols = np.linspace(0, n - 1, min(points, n))
+    return np.unique(np.concatenate([np.floor(cols), np.ceil(cols)]).astype(np.int64))
 
 
 def bone_segments(parents, worlds: np.ndarray) -> np.ndarray:
@@ -105,6 +136,11 @@ class TakeView:
         World transforms at :attr:`frames`.
     frames : ndarray (g,) of int
         The samples the ghosts show.
+    at : ndarray (k,) of int or None
+        A preview's samples: row i of :attr:`angles` is sample ``at[i]`` of the take's
+        :attr:`total` (None: every sample, the whole take evaluated).
+    total : int
+        The take's samples (a layered take: frames at :attr:`rate`).
     distorted : tuple of str
         Joints whose orthonormalization did not converge somewhere in the take.
     problem : str
@@ -125,6 +161,9 @@ class TakeView:
         self.before: np.ndarray | None = None
         self.ghosts: np.ndarray | None = None
         self.frames = np.zeros(0, dtype=np.int64)
+        self.at: np.ndarray | None = None
+        self.before_at: np.ndarray | None = None  # :attr:`at` of :attr:`before`
+        self.total = 0
         self.distorted: tuple = ()
         self.problem = ""
         self.layers: tuple[str, ...] = ()
@@ -137,7 +176,7 @@ class TakeView:
         # view shows the newest result, never an older one after a newer one.
         self._wanted: tuple | None = None  # the newest state asked for (None: nothing to show)
         self._wanted_seq = 0
-        self._shown_seq = 0
+        self._shown = (0, FULL)  # (seq, PREVIEW or FULL) of what is shown
         self._worker: LatestWins | None = None
         self._holding = False
 
@@ -171,7 +210,12 @@ class TakeView:
     @property
     def updating(self) -> bool:
         """The rig or the take changed and its evaluation has not finished: what is shown is older."""
-        return self._shown_seq < self._wanted_seq
+        return self._shown < (self._wanted_seq, FULL)
+
+    @property
+    def preview(self) -> bool:
+        """What is shown is a preview (:attr:`at`): the whole take follows when the rig rests."""
+        return self.at is not None
 
     @property
     def ready(self) -> bool:
@@ -190,7 +234,7 @@ class TakeView:
         self._wanted = seen
         self._wanted_seq += 1
         if self._worker is None:
-            return self._adopt_all(run_here(self._wanted_seq, job))
+            return self._adopt_all(run_here(self._wanted_seq, job))  # no preview: the whole take now
         self._worker.submit(self._wanted_seq, job)
         return self._collect()
 
@@ -203,22 +247,24 @@ class TakeView:
         for seq, shown in results:
             if isinstance(shown, BaseException):
                 raise shown  # a failure on the background thread is this thread's
-            if seq > self._shown_seq:  # an older state's result never replaces a newer one's
+            key = (seq, PREVIEW if shown.preview else FULL)
+            if key > self._shown:  # an older state's result never replaces a newer one's
                 self._adopt(shown)
-                self._shown_seq = seq
+                self._shown = key
                 changed = shown.angles is not None
         return changed
 
     def _adopt(self, shown: TakeView) -> None:
         """Show what ``shown`` (a view filled by a job, :meth:`_show`) holds."""
         self.angles, self.ghosts, self.frames = shown.angles, shown.ghosts, shown.frames
+        self.at, self.total = shown.at, shown.total
         self.distorted, self.problem = shown.distorted, shown.problem
         self.layers, self.rate = shown.layers, shown.rate
         self.seconds, self.cpu_seconds = shown.seconds, shown.cpu_seconds
         if shown.angles is not None:
             self.evaluations += 1
         if self.before is None and self._holding and self.angles is not None:
-            self.before = self.angles  # the drag began before anything was shown
+            self.before, self.before_at = self.angles, self.at  # the drag began before anything was shown
 
     # -- what is shown --------------------------------------------------------------------
     @property
@@ -226,7 +272,8 @@ class TakeView:
         return 0 if self.angles is None else len(self.angles)
 
     def clear(self) -> None:
-        self.angles = self.before = self.ghosts = None
+        self.angles = self.before = self.ghosts = self.at = self.before_at = None
+        self.total = 0
         self.frames = np.zeros(0, dtype=np.int64)
         self.distorted = ()
         self.problem = ""
@@ -236,21 +283,21 @@ class TakeView:
             # Nothing to show from now: a result still being evaluated must not appear.
             self._wanted = None
             self._wanted_seq += 1
-            self._shown_seq = self._wanted_seq
+            self._shown = (self._wanted_seq, FULL)
             if self._worker is not None:
                 self._worker.supersede(self._wanted_seq)
 
     def _hold(self, holding: bool) -> None:
         self._holding = holding
         if holding and self.before is None and self.angles is not None:
-            self.before = self.angles
+            self.before, self.before_at = self.angles, self.at
         elif not holding:
-            self.before = None
+            self.before = self.before_at = None
 
     def _nothing(self) -> bool:
-        before = self.before
+        before, before_at = self.before, self.before_at
         self.clear()
-        self.before = before
+        self.before, self.before_at = before, before_at
         return False
 
     def update(self, rig, path, holding: bool = False, *, layer: str | None = None,
@@ -281,7 +328,8 @@ class TakeView:
         if seen == self._wanted:
             return self._collect()
         # The job's own copies: the GUI thread goes on editing the rig (and a recorder the path).
-        return self._request(seen, _path_job(rig.copy(), path.copy(), layer, others, self.count))
+        job = _path_job(rig.copy(), path.copy(), layer, others, self.count, self.background)
+        return self._request(seen, job)
 
     def update_take(self, rig: LayeredRig, take: Take, holding: bool = False) -> bool:
         """A layered take: every layer of ``rig`` along its own track of ``take``; True if what is shown changed.
@@ -299,7 +347,7 @@ class TakeView:
         seen = (id(rig), rig.revision, id(take), len(take), rate)
         if seen == self._wanted:
             return self._collect()
-        return self._request(seen, _take_job(rig.copy(), take, rate, self.count))
+        return self._request(seen, _take_job(rig.copy(), take, rate, self.count, self.background))
 
     def _show(self, raw: Pose, rig, t0: float, c0: float) -> None:
         """Keep the angles and ghosts of ``raw`` (the batch just evaluated)."""
@@ -328,64 +376,97 @@ class TakeView:
         return int(np.argmax(self.angles.max(axis=0) - self.angles.min(axis=0)))
 
 
-def _path_job(rig, path: np.ndarray, layer: str | None, held: dict, count: int) -> Callable[[Job], None]:
+PREVIEW, FULL = 0, 1  # the two results of one state, in the order they are shown
+
+
+def _evaluate(evaluate: Callable[[np.ndarray | None], Pose], rig, n: int, count: int, job: Job,
+              preview: bool, layers: tuple[str, ...] = (), rate: float = 0.0) -> None:
+    """Evaluate a take of n samples for a view and publish it; ``evaluate(at)``: the raw poses at samples ``at``.
+
+    ``at`` None is every sample. With ``preview`` and a long take, the preview's samples (:func:`preview_samples`)
+    and the ghosts' frames are published first; then, once no newer state has come for
+    :data:`REST` seconds, the whole take. ``layers`` and ``rate``: a
+    layered take's (:attr:`TakeView.layers`, :attr:`TakeView.rate`).
+    """
+    if preview and n > PREVIEW_MIN:
+        t0, c0 = time.perf_counter(), time.process_time()
+        at, frames = preview_samples(n), ghost_frames(n, count)
+        curve, ghosts = TakeView(count), TakeView(len(frames))
+        curve._show(evaluate(at), rig, t0, c0)
+        ghosts._show(evaluate(frames), rig, t0, c0)  # every one of its rows is a ghost
+        curve.ghosts, curve.frames, curve.at, curve.total = ghosts.ghosts, frames, at, n
+        curve.distorted = tuple(dict.fromkeys(curve.distorted + ghosts.distorted))
+        curve.layers, curve.rate = layers, rate
+        curve.seconds, curve.cpu_seconds = time.perf_counter() - t0, time.process_time() - c0
+        job.publish(curve)
+        if not job.rests(REST):
+            return  # a newer state came: its preview is next
+    t0, c0 = time.perf_counter(), time.process_time()
+    raw = evaluate(None)
+    if job.superseded():
+        return  # a newer state came while the batch ran: its job is next
+    shown = TakeView(count)
+    shown._show(raw, rig, t0, c0)
+    shown.total, shown.layers, shown.rate = n, layers, rate
+    job.publish(shown)
+
+
+def _path_job(rig, path: np.ndarray, layer: str | None, held: dict, count: int,
+              preview: bool) -> Callable[[Job], None]:
     """The evaluation of :meth:`TakeView.update` on its own copies (any thread)."""
     from ..layers import LayeredRig
 
-    def run(job: Job) -> None:
-        t0, c0 = time.perf_counter(), time.process_time()
+    def evaluate(at: np.ndarray | None) -> Pose:
+        xs = path if at is None else path[at]
         if isinstance(rig, LayeredRig):
-            n = len(path)
-            handles = {x.name: (path if x.name == layer else np.tile(
+            n = len(xs)
+            handles = {x.name: (xs if x.name == layer else np.tile(
                 np.asarray(held.get(x.name, path[0]), dtype=np.float64).reshape(1, 3), (n, 1)))
                 for x in rig.layers}
-            raw = rig.poses_at(handles)
-        else:
-            raw = rig.poses_at(path)
-        if job.superseded():
-            return  # a newer state came while the batch ran: its job is next
-        shown = TakeView(count)
-        shown._show(raw, rig, t0, c0)
-        job.publish(shown)
+            return rig.poses_at(handles)
+        return rig.poses_at(xs)
 
-    return run
+    return lambda job: _evaluate(evaluate, rig, len(path), count, job, preview)
 
 
-def _take_job(rig: LayeredRig, take: Take, rate: float, count: int) -> Callable[[Job], None]:
+def _take_job(rig: LayeredRig, take: Take, rate: float, count: int, preview: bool) -> Callable[[Job], None]:
     """The evaluation of :meth:`TakeView.update_take` on its own copy of the rig (any thread)."""
+    from ..takes import layered
 
     def run(job: Job) -> None:
-        t0, c0 = time.perf_counter(), time.process_time()
-        shown = TakeView(count)
         try:
-            raw = take.poses(rig=rig, fps=rate)
+            times = take.frame_times(rate)  # what take.poses(rig=rig, fps=rate) evaluates at
+
+            def evaluate(at: np.ndarray | None) -> Pose:
+                if at is None:
+                    return take.poses(rig=rig, fps=rate)  # the exporters' own call
+                assert take.tracks is not None
+                return layered.evaluate(rig, take.tracks, times[at])  # the same, at some of its frames
+
+            _evaluate(evaluate, rig, len(times), count, job, preview, tuple(x.name for x in rig.active()), rate)
         except PuppetError as err:
-            shown.problem = str(err)
-            job.publish(shown)
-            return
-        if job.superseded():
-            return
-        shown._show(raw, rig, t0, c0)
-        shown.layers = tuple(x.name for x in rig.active())
-        shown.rate = rate
-        job.publish(shown)
+            failed = TakeView(count)
+            failed.problem = str(err)
+            job.publish(failed)
 
     return run
 
 
 def curve_points(values: np.ndarray, lo: float, hi: float, x0: float, y0: float, width: float,
-                 height: float, points: int = CURVE_POINTS) -> list[tuple[float, float]]:
+                 height: float, points: int = CURVE_POINTS, at: np.ndarray | None = None,
+                 total: int = 0) -> list[tuple[float, float]]:
     """Screen points of a curve: ``values`` resampled to ``points`` columns over the box.
 
     The box's top-left is (x0, y0) (screen y grows downwards); ``lo``..``hi`` maps to
-    the bottom..top edge.
+    the bottom..top edge. ``at``: the samples (sorted) of a take of ``total`` the values
+    are at (a preview's, :func:`preview_samples`); default every sample.
     """
     values = np.asarray(values, dtype=np.float64)
     if len(values) == 0:
         return []
-    cols = min(points, len(values))
-    at = np.linspace(0, len(values) - 1, cols)
-    v = np.interp(at, np.arange(len(values)), values)
+    n = len(values) if at is None else int(total)
+    cols = min(points, n)
+    v = np.interp(np.linspace(0, n - 1, cols), np.arange(n) if at is None else at, values)
     span = hi - lo if hi > lo else 1.0
     xs = x0 + np.linspace(0.0, width, cols)
     ys = y0 + height * (1.0 - (v - lo) / span)
@@ -422,10 +503,14 @@ def draw_panel(imgui, editor, width: float, rects: dict | None = None) -> None:
         return
     sk = editor.skeleton
     imgui.separator_text("Whole take")
-    imgui.text_colored(dim, f"{view.samples:,} poses re-evaluated in {view.seconds * 1e3:.1f} ms")
+    if view.preview:
+        imgui.text_colored(dim, f"preview: {view.samples:,} of {view.total:,} poses in {view.seconds * 1e3:.1f} ms")
+    else:
+        imgui.text_colored(dim, f"{view.samples:,} poses re-evaluated in {view.seconds * 1e3:.1f} ms")
     if view.updating:
-        # The evaluation runs beside the window (TakeView.start): say that what is shown is older.
-        imgui.text_colored(UPDATING_COLOR, "updating to the rig now... (shown: the last finished)")
+        # The evaluation runs beside the window (TakeView.start): say that what is shown is not the whole take now.
+        imgui.text_colored(UPDATING_COLOR, "the whole take follows when the rig rests..." if view.preview
+                           else "updating to the rig now... (shown: the last finished)")
         if rects is not None:
             mn, mx = imgui.get_item_rect_min(), imgui.get_item_rect_max()
             rects["take updating"] = (mn.x, mn.y, mx.x, mx.y)
@@ -449,13 +534,14 @@ def draw_panel(imgui, editor, width: float, rects: dict | None = None) -> None:
     color = imgui.get_color_u32
     draw.add_rect((x0, y0), (x0 + width, y0 + height), color(dim))
 
-    def polyline(values, rgba, thickness):
-        pts = [imgui.ImVec2(x, y) for x, y in curve_points(values, lo, hi, x0, y0, width, height)]
+    def polyline(values, at, rgba, thickness):
+        pts = [imgui.ImVec2(x, y) for x, y in curve_points(values, lo, hi, x0, y0, width, height, at=at,
+                                                          total=view.total)]
         draw.add_polyline(pts, color(rgba), thickness, 0)
 
     if view.before is not None:
-        polyline(view.before[:, j], BEFORE_COLOR, 1.5)
-    polyline(view.angles[:, j], CURVE_COLOR, 2.0)
+        polyline(view.before[:, j], view.before_at, BEFORE_COLOR, 1.5)
+    polyline(view.angles[:, j], view.at, CURVE_COLOR, 2.0)
     pb = editor.playback
     if pb.duration > 0:
         x = x0 + width * min(max(pb.time / pb.duration, 0.0), 1.0)
