@@ -201,6 +201,7 @@ def write_screenshot(path: Path | None = None) -> Path:
     try:
         for _ in range(12):  # steady state: shaders compiled, panel laid out, frame time settled
             win.frame(1 / 60)
+        ed.take_view.settle()  # the whole take's ghosts and curve, from the view's own thread
         return save_png(win.capture(), path)
     finally:
         win.close()
