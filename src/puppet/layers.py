@@ -538,7 +538,7 @@ class LayeredRig:
                 continue
             r, sub = rig.masked_poses_at(x)  # the masked joints only: no full pose per layer
             self._compose_into(layer, r, sub, root, rot)
-        return Pose(root, rot)
+        return Pose(root, rot, copy=False)  # made here, tens of megabytes for a take
 
     def _compose_into(self, layer: Layer, r, sub, root, rot) -> None:
         """Compose one layer's (root, masked rotations) into ``root``/``rot`` (single or batched)."""
@@ -668,7 +668,9 @@ class LayeredRig:
         return lr
 
     def copy(self) -> LayeredRig:
-        lr = LayeredRig.from_dict(self.to_dict())
+        """The same layers (each rig copied, :meth:`puppet.Rig.copy`) on the same skeleton."""
+        layers = [Layer(x.name, x.rig.copy(), x.mode, x.source, x.muted, x.color, x.walk) for x in self._layers]
+        lr = LayeredRig(self.skeleton, layers, name=self.name)
         lr.solo = self.solo
         return lr
 
