@@ -222,6 +222,19 @@ _STEPS = 20 * LANES
 _IDENTITY = np.eye(3).ravel()
 
 
+@_jit
+def _dot3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
+    """a·b with fused multiply-adds: a₂b₂ + (a₁b₁ + a₀b₀), two roundings fewer than plain
+    (the scalar form of the lanes' dot product below)."""
+    return _fma(a2, b2, _fma(a1, b1, a0 * b0))
+
+
+@_jit
+def _cross3(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
+    """a × b, each component one product rounded and one fused multiply-add (a₁b₂ − a₂b₁, ...)."""
+    return _fma(a1, b2, -(a2 * b1)), _fma(a2, b0, -(a0 * b2)), _fma(a0, b1, -(a1 * b0))
+
+
 #: Lanes per vector of the iteration: the LANES lanes are LANES // SUB groups of SUB that
 #: step side by side in one loop (independent chains that overlap each other's square
 #: roots and divisions), a group skipped once all its lanes are frozen. SUB doubles are
