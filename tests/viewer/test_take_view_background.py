@@ -122,17 +122,18 @@ def test_the_view_never_goes_back_to_an_older_revision_and_ends_at_the_newest(wa
         for at in moves:  # a drag: a new revision every frame, faster than the take is evaluated
             wave.move_key(1, at)
             view.update(wave, path, holding=True)
-            shown.append(view.angles)
+            shown.append((view.angles, view.at))
         assert view.settle(120.0)
         view.update(wave, path)
-        shown.append(view.angles)
-        assert not view.updating
+        shown.append((view.angles, view.at))
+        assert not view.updating and not view.preview  # at rest: the whole take, not its preview
         np.testing.assert_array_equal(view.angles, expected[-1])
-        # Each thing shown is one revision's result, and revisions shown never go back.
+        # Each thing shown is one revision's result (a preview: at its samples), and revisions shown never go back.
         order = []
-        for angles in shown:
+        for angles, at in shown:
             if angles is not None:
-                order.append(next(i for i, e in enumerate(expected) if np.array_equal(e, angles)))
+                order.append(next(i for i, e in enumerate(expected)
+                                  if np.array_equal(e if at is None else e[at], angles)))
         assert order == sorted(order) and order[-1] == len(expected) - 1
     finally:
         view.close()
@@ -249,6 +250,8 @@ def test_closing_the_window_while_the_take_is_evaluated_ends_the_thread(xdisplay
     finally:
         win.close()
     assert not ed.take_view.thread_alive and not ed.take_view.background
+    ed.update(0.0)  # the editor goes on without the window: the view is evaluated here, at once
+    assert not ed.take_view.updating and ed.take_view.samples == 72_000
 
 
 @pytest.mark.xvfb

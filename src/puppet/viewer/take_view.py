@@ -197,6 +197,8 @@ class TakeView:
         worker, self._worker = self._worker, None
         if worker is not None:
             worker.close()
+            if self.updating:
+                self._wanted = None  # its result will not come: the next update evaluates it again, at once
 
     @property
     def background(self) -> bool:
