@@ -186,9 +186,9 @@ class LayeredRig:
         self._rest = skeleton.rest_pose()
         self._rest_t = np.ascontiguousarray(np.swapaxes(self._rest.rotations, -1, -2))
         #: (floats, ints, one_call) of the one-call kernel for every active layer (the common case)
-        self._pack: tuple[np.ndarray, np.ndarray, bool] | None = None
+        self._pack: tuple[np.ndarray, np.ndarray, bool, np.ndarray] | None = None
         self._pack_sig: int | None = None  # the structure it was packed for
-        self._packs: dict[frozenset[str], tuple[np.ndarray, np.ndarray, bool]] = {}  # by the layers given
+        self._packs: dict[frozenset[str], tuple[np.ndarray, np.ndarray, bool, np.ndarray]] = {}  # by the layers given
         for layer in layers:
             self._append(layer)
 
@@ -355,7 +355,7 @@ class LayeredRig:
         return sig
 
     def _packed(self, given: frozenset[str] = frozenset()):
-        """(floats, ints, one_call) of :func:`puppet.engine._kernels.layered_one`, rebuilt when a layer changes.
+        """(floats, ints, one_call, buffer) of :func:`puppet.engine._kernels.layered_one`, rebuilt when a layer changes.
 
         ``given``: layers whose poses the caller supplies (a walking layer), left out of
         the kernel's layers. ``one_call``: whether the kernel can evaluate the others
@@ -371,7 +371,8 @@ class LayeredRig:
             evaluated = [x for x in self.active() if x.name not in given]
             one_call = not any(x.rig.ik is not None for x in evaluated)
             floats, ints = self._build_pack(set(id(x) for x in evaluated))
-            pack = (floats, ints, one_call)
+            buf = _kernels.pack_model(ints, floats)  # one buffer; floats and ints become views of it
+            pack = (*_kernels.model_parts(buf), one_call, buf)
             self._packs[given] = pack
         if not given:
             self._pack = pack
@@ -416,7 +417,7 @@ class LayeredRig:
         """
         pack = self._pack if (not given and self._pack is not None and self._pack_sig == self._signature()) \
             else self._packed(frozenset(given) if given else frozenset())
-        floats, ints, one_call = pack
+        floats, ints, one_call, buf = pack
         if one_call and (not given or self._given_first(given)):
             m = self._m
             out = np.empty(3 + 9 * m)
@@ -432,9 +433,9 @@ class LayeredRig:
                 # The compiled functions called directly (their argument types are fixed
                 # here: a C float64 handle or rows, the pack's buffers, ``out``), which
                 # skips numba's per-call type dispatch (see _kernels.direct).
-                bad = _kernels.direct("layered_shared")(handles, floats, ints, out)
+                bad = _kernels.direct("layered_shared")(handles, buf, out)
             else:
-                bad = _kernels.direct("layered_one")(self._handle_rows(handles), floats, ints, out)
+                bad = _kernels.direct("layered_one")(self._handle_rows(handles), buf, out)
             if bad < 0:
                 raise ValueError(f"handles: must be finite, got {np.asarray(handles).tolist()}")
             pose = Pose.__new__(Pose)

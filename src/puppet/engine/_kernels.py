@@ -30,6 +30,7 @@ import numpy as np
 from llvmlite import ir as llvmir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
+from numba.np.arrayobj import populate_array
 from numpy.typing import NDArray
 
 from .jit import kernel, prange
@@ -764,7 +765,7 @@ def _interpolate_into(x: Floats, centers: Floats, mu: Floats, dirs: Floats, coef
     scratch for the basis values, so the sum is one vector–matrix product.
     """
     _basis_into(x, centers, mu, dirs, kernel, w)
-    _product(values.reshape((1, values.shape[0])), w.reshape((1, w.shape[0])), coef, 1)
+    _product(_view(values, 0, (1, values.shape[0]), False), _view(w, 0, (1, w.shape[0]), False), coef, 1)
 
 
 @_jit
@@ -801,7 +802,7 @@ def _pose_into(x: Floats, centers: Floats, mu: Floats, dirs: Floats, coef: Float
     values = work[:k]
     phi = work[k:k + q]
     w = work[k + q:k + q + LANE_ROWS * LANES]
-    m33 = work[k + q + LANE_ROWS * LANES:k + q + LANE_ROWS * LANES + 9].reshape((3, 3))
+    m33 = _view(work, k + q + LANE_ROWS * LANES, (3, 3), False)
     _interpolate_into(x, centers, mu, dirs, coef, kernel, values, phi)
     root[0] = values[0]
     root[1] = values[1]
@@ -892,33 +893,146 @@ def lanes_work_size(k: int, q: int) -> int:
 
 
 # -- packed models ----------------------------------------------------------------------
-# Calling a jitted function costs ~0.25 µs per argument on the development machine, so a
-# fitted model travels as one float64 buffer and one int64 buffer:
+# Calling a compiled function costs ~1,000 instructions per array argument (numba makes a
+# memory record for each), so a fitted model travels as one float64 buffer
+# (:func:`pack_model`): the number of its int64 words, those words, then its floats,
 #   ints   = [n, r, k, m, kernel, method, parents[0..m), flags[0..m)]
 #            (flags: scratch where single-pose calls leave each joint's convergence)
 #   floats = [mu (3), centers (n·3), dirs (r·3), coef ((n+1+r)·k), offsets (m·3)]
+# A single query hands over the buffer itself; the batch kernels take its two parts as
+# arrays (:func:`model_parts`, views of the same memory). A layered rig's pack (below) is
+# one such buffer too.
 
 INT_HEADER = 6
+#: Floats of scratch a single query keeps on its thread's stack (32 KB; larger rigs
+#: allocate): no allocation per query, and every thread has its own.
+STACK_FLOATS = 4096
+
+
+def pack_model(ints: Ints, floats: Floats) -> Floats:
+    """One float64 buffer: len(ints), ``ints``' int64 words, then ``floats`` (see above)."""
+    buf = np.empty(1 + ints.size + floats.size)
+    words = buf[:1 + ints.size].view(np.int64)
+    words[0] = ints.size
+    words[1:] = ints
+    buf[1 + ints.size:] = floats
+    return buf
+
+
+def model_parts(buf: Floats) -> tuple[Floats, Ints]:
+    """(floats, ints) of a :func:`pack_model` buffer: views, so the kernels' flags land in ``buf``."""
+    ni = int(buf[:1].view(np.int64)[0])
+    ints: Ints = buf[1:1 + ni].view(np.int64)
+    return buf[1 + ni:], ints
+
+
+def _view_intrinsic(typingctx: Any, a: Any, start: Any, shape: Any, as_ints: Any) -> Any:
+    """A C-contiguous view of the 1-D C-contiguous ``a`` from element ``start`` with ``shape``
+    (an int or a tuple of ints), of a's dtype or (``as_ints`` True) its words as int64.
+
+    What ``a[start:start + size].reshape(shape)`` gives, without numba's general reshape
+    (a C helper call per reshape) and *borrowed*: the view carries no memory record, so
+    passing it on costs no reference counting (atomic instructions). Valid only while
+    ``a`` is alive (the caller's argument) and not checked against a's bounds: callers
+    compute start and shape from the pack's own header.
+    """
+    if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"):
+        return None
+    dims = list(shape) if isinstance(shape, types.BaseTuple) else [shape]
+    if not all(isinstance(d, types.Integer) for d in dims) or not isinstance(as_ints, types.BooleanLiteral):
+        return None
+    dtype = types.int64 if as_ints.literal_value else a.dtype
+    ret = types.Array(dtype, len(dims), "C")
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        at = context.cast(builder, args[1], sig.args[1], types.intp)
+        values = cgutils.unpack_tuple(builder, args[2]) if isinstance(sig.args[2], types.BaseTuple) else [args[2]]
+        sizes = [context.cast(builder, v, t, types.intp) for v, t in zip(values, dims, strict=True)]
+        lltype = context.get_data_type(dtype)
+        itemsize = context.get_abi_sizeof(lltype)
+        strides = []
+        step = context.get_constant(types.intp, itemsize)
+        for size in reversed(sizes):
+            strides.insert(0, step)
+            step = builder.mul(step, size)
+        data = builder.bitcast(builder.gep(ary.data, [at]), lltype.as_pointer())
+        out = context.make_array(ret)(context, builder)
+        populate_array(out, data=data, shape=sizes, strides=strides, itemsize=itemsize, meminfo=None)
+        return out._getvalue()
+
+    return ret(a, start, shape, as_ints), codegen
+
+
+#: :func:`_view_intrinsic` as kernels call it: ``_view(a, start, shape, as_ints)``.
+_view = cast("Callable[..., Any]", intrinsic(prefer_literal=True)(_view_intrinsic))
+
+
+def _stack_scratch_intrinsic(typingctx: Any) -> Any:
+    """STACK_FLOATS floats of uninitialized scratch in the calling function's stack frame.
+
+    Borrowed like :func:`_view`'s views; valid until the caller returns. Thread-safe by
+    construction (each thread has its own stack) and free: no allocation, no fill.
+    """
+    ret = types.Array(types.float64, 1, "C")
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        double = llvmir.DoubleType()
+        with builder.goto_entry_block():  # one fixed-size slot in the frame (not cgutils.alloca_once: it zero-fills)
+            slot = builder.alloca(llvmir.ArrayType(double, STACK_FLOATS))
+            slot.align = 64
+        out = context.make_array(ret)(context, builder)
+        populate_array(out, data=builder.bitcast(slot, double.as_pointer()), shape=[context.get_constant(types.intp, STACK_FLOATS)],
+                       strides=[context.get_constant(types.intp, 8)], itemsize=8, meminfo=None)
+        return out._getvalue()
+
+    return ret(), codegen
+
+
+_stack_scratch = cast("Callable[[], Floats]", intrinsic(_stack_scratch_intrinsic))
+
+
+def _borrow_intrinsic(typingctx: Any, a: Any) -> Any:
+    """``a`` itself without its memory record (see :func:`_view`): for a kernel's arguments."""
+    if not isinstance(a, types.Array):
+        return None
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        out = context.make_array(sig.return_type)(context, builder)
+        populate_array(out, data=ary.data, shape=ary.shape, strides=ary.strides, itemsize=ary.itemsize, meminfo=None)
+        return out._getvalue()
+
+    return a(a), codegen
+
+
+_borrow = cast("Callable[[Any], Any]", intrinsic(_borrow_intrinsic))
 
 
 @_jit
 def _unpack(floats: Floats, ints: Ints) -> Unpacked:
+    """The model's arrays: borrowed views of ``floats`` and ``ints`` (see :func:`_view`)."""
     n = ints[0]
     r = ints[1]
     k = ints[2]
     m = ints[3]
-    at = 0
-    mu = floats[at:at + 3]
-    at += 3
-    centers = floats[at:at + 3 * n].reshape((n, 3))
+    at = 3
+    centers = _view(floats, at, (n, 3), False)
     at += 3 * n
-    dirs = floats[at:at + 3 * r].reshape((r, 3))
+    dirs = _view(floats, at, (r, 3), False)
     at += 3 * r
-    coef = floats[at:at + (n + 1 + r) * k].reshape((n + 1 + r, k))
+    coef = _view(floats, at, (n + 1 + r, k), False)
     at += (n + 1 + r) * k
-    offsets = floats[at:at + 3 * m].reshape((m, 3))
-    parents = ints[INT_HEADER:INT_HEADER + m]
-    return centers, mu, dirs, coef, offsets, parents, ints[4], ints[5], k, m
+    offsets = _view(floats, at, (m, 3), False)
+    return (centers, _view(floats, 0, 3, False), dirs, coef, offsets, _view(ints, INT_HEADER, m, False),
+            ints[4], ints[5], k, m)
+
+
+@_jit
+def _unpack_buffer(buf: Floats) -> tuple[Floats, Ints]:
+    """(floats, ints) of a :func:`pack_model` buffer, borrowed (see :func:`_view`)."""
+    ni = _view(buf, 0, 1, True)[0]
+    return _view(buf, 1 + ni, buf.shape[0] - 1 - ni, False), _view(buf, 1, ni, True)
 
 
 @_jit
@@ -927,48 +1041,53 @@ def _finite3(x: Floats) -> bool:
 
 
 @_jit
-def pose_one(x: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
+def pose_one(x: Floats, buf: Floats, out: Floats) -> int:
     """Handle ``x`` (3,) → ``out`` (3 + 9m,): the root, then the m rotations row-major.
 
-    Returns the number of joints whose orthonormalization did not converge (their
-    flags are left in ``ints``' tail, see :func:`flags`), −1 if ``x`` is not finite, or
-    −2 if it is not 3 long (``x`` may be strided: see :func:`direct`).
+    ``buf`` is the model (:func:`pack_model`). Returns the number of joints whose
+    orthonormalization did not converge (their flags are left in the buffer's ints, see
+    :func:`flags`), −1 if ``x`` is not finite, or −2 if it is not 3 long (``x`` may be
+    strided: see :func:`direct`).
     """
     if x.shape[0] != 3:
         return -2
     if not _finite3(x):
         return -1
+    floats, ints = _unpack_buffer(buf)
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
-    # One allocation for all the scratch (allocations cost more than the maths here).
-    work = np.empty(single_work_size(k, coef.shape[0]))
-    root = out[:3]
-    rot = out[3:].reshape((m, 3, 3))
-    ok = ints[INT_HEADER + m:INT_HEADER + 2 * m]
-    return _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, work)
+    size = single_work_size(k, coef.shape[0])
+    work = _stack_scratch()
+    if size > STACK_FLOATS:
+        work = np.empty(size)
+    out = _borrow(out)
+    return _pose_into(_borrow(x), centers, mu, dirs, coef, kernel, method, _view(out, 0, 3, False),
+                      _view(out, 3, (m, 3, 3), False), _view(ints, INT_HEADER + m, m, False), work)
 
 
 @_jit
-def world_one(x: Floats, floats: Floats, ints: Ints, world: Floats) -> int:
+def world_one(x: Floats, buf: Floats, world: Floats) -> int:
     """Handle ``x`` (3,) → world transforms (m, 4, 4) in place; returns as :func:`pose_one`."""
     if x.shape[0] != 3:
         return -2
     if not _finite3(x):
         return -1
+    floats, ints = _unpack_buffer(buf)
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
     size = single_work_size(k, coef.shape[0])
-    work = np.empty(size + 3 + 9 * m)
-    root = work[size:size + 3]
-    rot = work[size + 3:].reshape((m, 3, 3))
-    ok = ints[INT_HEADER + m:INT_HEADER + 2 * m]
-    bad = _pose_into(x, centers, mu, dirs, coef, kernel, method, root, rot, ok, work[:size])
-    _fk_into(root, rot, parents, offsets, world)
+    work = _stack_scratch()
+    if size + 3 + 9 * m > STACK_FLOATS:
+        work = np.empty(size + 3 + 9 * m)
+    root = _view(work, size, 3, False)
+    rot = _view(work, size + 3, (m, 3, 3), False)
+    bad = _pose_into(_borrow(x), centers, mu, dirs, coef, kernel, method, root, rot,
+                     _view(ints, INT_HEADER + m, m, False), work)
+    _fk_into(root, rot, parents, offsets, _borrow(world))
     return bad
 
 
 #: The argument types of a single query: a float64 handle of any strides (so any float64
 #: vector the caller is given serves as it is), the packed model, a C-contiguous output.
-_SINGLE_ARGS = (types.Array(types.float64, 1, "A"), types.Array(types.float64, 1, "C"),
-                types.Array(types.int64, 1, "C"))
+_SINGLE_ARGS = (types.Array(types.float64, 1, "A"), types.Array(types.float64, 1, "C"))
 _direct: dict[str, Callable[..., int]] = {}
 
 
@@ -980,9 +1099,9 @@ def direct(name: str) -> Callable[..., int]:
     (about 1,000 instructions per array: a sixth of a single query); a single query's
     argument types never change, so they are resolved once here. The caller must pass
     exactly these types (the compiled function does not check them): a 1-D float64
-    handle (any strides; its length is checked inside), the packed model's float64 and
-    int64 buffers (:func:`_unpack`), and a C-contiguous float64 output, (3 + 9m,) for
-    ``pose_one``, (m, 4, 4) for ``world_one``. Compiles, or loads from the JIT cache, once.
+    handle (any strides; its length is checked inside), the model's buffer
+    (:func:`pack_model`), and a C-contiguous float64 output, (3 + 9m,) for ``pose_one``,
+    (m, 4, 4) for ``world_one``. Compiles, or loads from the JIT cache, once.
     """
     fn = _direct.get(name)
     if fn is None:
@@ -991,7 +1110,7 @@ def direct(name: str) -> Callable[..., int]:
             "pose_one": (pose_one, (*_SINGLE_ARGS, out)),
             "world_one": (world_one, (*_SINGLE_ARGS, types.Array(types.float64, 3, "C"))),
             # A layered rig's single query: one C-contiguous handle (3,) for every layer, or
-            # rows (L, 3); its packed buffers (LayeredRig's pack) and the output (3 + 9m,).
+            # rows (L, 3); its pack's buffer (LayeredRig's pack) and the output (3 + 9m,).
             "layered_shared": (layered_shared, (types.Array(types.float64, 1, "C"), *_SINGLE_ARGS[1:], out)),
             "layered_one": (layered_one, (types.Array(types.float64, 2, "C"), *_SINGLE_ARGS[1:], out)),
         }[name])
@@ -1167,18 +1286,21 @@ def _layered_into(xs: Floats, floats: Floats, ints: Ints, out: Floats, from_rest
     """:func:`layered_one` on xs (L, 3) or (1, 3) (one handle for every layer)."""
     n_layers = ints[0]
     m = ints[1]
-    root = out[:3]
-    rot = out[3:].reshape((m, 3, 3))
+    out = _borrow(out)
+    root = _view(out, 0, 3, False)
+    rot = _view(out, 3, (m, 3, 3), False)
     if from_rest:
         for e in range(3 + 9 * m):
             out[e] = floats[e]
-    rest_root = floats[:3]
-    rest = floats[3:3 + 9 * m].reshape((m, 3, 3))
-    work = np.empty(ints[2])  # the one allocation
+    rest_root = _view(floats, 0, 3, False)
+    rest = _view(floats, 3, (m, 3, 3), False)
+    work = _stack_scratch()  # the scratch: on the stack, or for large rigs the one allocation
+    if ints[2] > STACK_FLOATS:
+        work = np.empty(ints[2])
     size = ints[2] - (LANE_ROWS * LANES + 9 + 3 * LANES)
     w = work[size:size + LANE_ROWS * LANES]
-    m33 = work[size + LANE_ROWS * LANES:size + LANE_ROWS * LANES + 9].reshape((3, 3))
-    lanes = work[size + LANE_ROWS * LANES + 9:]
+    m33 = _view(work, size + LANE_ROWS * LANES, (3, 3), False)
+    lanes = work[size + LANE_ROWS * LANES + 9:ints[2]]
     shared = xs.shape[0] == 1
     nl = 0
     current = -1
@@ -1190,15 +1312,15 @@ def _layered_into(xs: Floats, floats: Floats, ints: Ints, out: Floats, from_rest
         x = xs[0] if shared else xs[lay]
         if not _finite3(x):
             return -1
-        lf = floats[ints[h]:ints[h] + ints[h + 1]]
-        li = ints[ints[h + 2]:ints[h + 2] + ints[h + 3]]
+        lf = _view(floats, ints[h], ints[h + 1], False)
+        li = _view(ints, ints[h + 2], ints[h + 3], False)
         centers, mu, dirs, coef, offsets, parents, kernel, method, k, lm = _unpack(lf, li)
         q = coef.shape[0]
         values = work[:k]
         phi = work[k:k + q]
         _interpolate_into(x, centers, mu, dirs, coef, kernel, values, phi)
         mode = ints[h + 4]
-        mask = ints[ints[h + 7]:ints[h + 7] + ints[h + 6]]
+        mask = _view(ints, ints[h + 7], ints[h + 6], False)
         if lm > 0 and mask[0] == 0:
             for a in range(3):
                 root[a] = values[a] if mode == 0 else root[a] + values[a] - rest_root[a]
@@ -1226,8 +1348,10 @@ def _layered_into(xs: Floats, floats: Floats, ints: Ints, out: Floats, from_rest
 
 
 @_jit
-def layered_one(xs: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
+def layered_one(xs: Floats, buf: Floats, out: Floats) -> int:
     """Handles xs (L, 3), one per layer → the composed ``out`` (3 + 9m,).
+
+    ``buf`` is the layered pack (the layout above) as one :func:`pack_model` buffer.
 
     Each active layer is interpolated (:func:`_interpolate_into`); the joints of
     consecutive layers with the same orthonormalization share its lanes
@@ -1236,13 +1360,15 @@ def layered_one(xs: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
     that did not converge (each layer's flags are left in its ints), or −1 if an
     active layer's handle is not finite.
     """
-    return _layered_into(xs, floats, ints, out, True)
+    floats, ints = _unpack_buffer(buf)
+    return _layered_into(_borrow(xs), floats, ints, out, True)
 
 
 @_jit
-def layered_shared(x: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
+def layered_shared(x: Floats, buf: Floats, out: Floats) -> int:
     """:func:`layered_one` with one handle ``x`` (3,) for every layer."""
-    return _layered_into(x.reshape((1, 3)), floats, ints, out, True)
+    floats, ints = _unpack_buffer(buf)
+    return _layered_into(_view(_borrow(x), 0, (1, 3), False), floats, ints, out, True)
 
 
 @_jit

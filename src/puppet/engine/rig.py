@@ -229,12 +229,9 @@ class Rig:
         self._unconverged: tuple[str, ...] = ()
         self._pack: tuple[np.ndarray, np.ndarray] = (np.empty(0), np.empty(0, dtype=np.int64))
         self._pack_revision = -1  # the pack is current when this equals self.revision
-        #: What a single query needs besides the pack (set with it): pose_one / world_one
-        #: as compiled functions (see :func:`_kernels.direct`) and the output shapes.
-        self._pose_one: Callable[..., int] = _kernels.pose_one
-        self._world_one: Callable[..., int] = _kernels.world_one
-        self._pose_shape = 0
-        self._world_shape = (0, 4, 4)
+        #: What a single query needs, set with the pack (one tuple, so a query reads a
+        #: consistent set while another thread repacks): see :meth:`_query_now`.
+        self._query: _Query = (-1, np.empty(0), _kernels.pose_one, _kernels.world_one, 0, (0, 4, 4), True)
         self._rest = skeleton.rest_pose()
         self._mask: np.ndarray | None = None  # joint indices driven, None = every joint
 
@@ -532,11 +529,18 @@ class Rig:
             ]).astype(np.int64)
             floats = np.concatenate([model.mu, model.centers.ravel(), model.dirs.ravel(), model.coef.ravel(),
                                      sk.offsets[idx].ravel()])
-            self._pack = (floats, ints)
-            self._pose_one, self._world_one = _kernels.direct("pose_one"), _kernels.direct("world_one")
-            self._pose_shape, self._world_shape = 3 + 9 * m, (len(sk), 4, 4)
+            buffer = _kernels.pack_model(ints, floats)
+            self._pack = _kernels.model_parts(buffer)
+            self._query = (self.revision, buffer, _kernels.direct("pose_one"), _kernels.direct("world_one"),
+                           3 + 9 * m, (len(sk), 4, 4), self._ik_index is not None or self._mask is not None)
             self._pack_revision = self.revision
         return self._pack
+
+    def _query_now(self) -> _Query:
+        """(revision, model buffer, compiled pose_one, compiled world_one, pose channels,
+        world shape, whether world_at goes through pose_at), current."""
+        self._packed()
+        return self._query
 
     def _report(self, bad: int, ok: np.ndarray) -> None:
         """Remember which joints did not converge: ``ok`` is (m,) or (N, m) flags."""
@@ -559,19 +563,17 @@ class Rig:
         else:
             self._report(bad, _kernels.flags(ints))
 
-    def _single(self, fn: Callable[..., int], position: ArrayLike, pack: tuple[np.ndarray, np.ndarray],
-                out: np.ndarray) -> None:
-        """``out`` at handle ``position`` by ``fn``, the rig's compiled ``pose_one`` or ``world_one``.
+    def _single(self, q: _Query, fn: Callable[..., int], position: ArrayLike, out: np.ndarray) -> None:
+        """``out`` at handle ``position`` by ``fn``, ``q``'s compiled ``pose_one`` or ``world_one``.
 
-        The path of every live frame, so it takes as few Python steps as it can: a float64
-        vector goes to the compiled kernel as it is (the kernel checks its length and
-        finiteness), anything else through :func:`_vec3` first.
+        A float64 vector goes to the compiled kernel as it is (the kernel checks its
+        length and finiteness), anything else through :func:`_vec3` first.
         """
         x = position if type(position) is np.ndarray and position.dtype is _F64 and position.ndim == 1 \
             else _vec3(position)
-        bad = fn(x, pack[0], pack[1], out)
+        bad = fn(x, q[1], out)
         if bad:
-            self._single_status(bad, pack[1], position)
+            self._single_status(bad, _kernels.model_parts(q[1])[1], position)
         else:
             self._unconverged = ()
 
@@ -585,16 +587,20 @@ class Rig:
             pose = self.pose_at(_vec3(position))
             idx = self._mask
             return pose.root, (pose.rotations if idx is None else pose.rotations[idx])
-        pack = self._pack if self._pack_revision == self.revision else self._packed()
-        buf = np.empty(self._pose_shape)
-        self._single(self._pose_one, position, pack, buf)
+        q = self._query
+        if q[0] != self.revision:
+            q = self._query_now()
+        buf = np.empty(q[4])
+        self._single(q, q[2], position, buf)
         return buf[:3], buf[3:].reshape(-1, 3, 3)
 
     def pose_at(self, position: ArrayLike) -> Pose:
         """The pose at handle ``position`` (3,), metres (joints outside the mask at rest)."""
-        pack = self._pack if self._pack_revision == self.revision else self._packed()
-        buf = np.empty(self._pose_shape)
-        self._single(self._pose_one, position, pack, buf)
+        q = self._query
+        if q[0] != self.revision:
+            q = self._query_now()
+        buf = np.empty(q[4])
+        self._single(q, q[2], position, buf)
         if self._mask is None:
             pose = _pose_raw(buf[:3], buf[3:].reshape(-1, 3, 3))
         else:
@@ -650,9 +656,11 @@ class Rig:
         """World transforms (m, 4, 4) of every joint at handle ``position``."""
         if self._ik_index is not None or self._mask is not None:
             return self.skeleton.world(self.pose_at(position))
-        pack = self._pack if self._pack_revision == self.revision else self._packed()
-        world = np.empty(self._world_shape)
-        self._single(self._world_one, position, pack, world)
+        q = self._query
+        if q[0] != self.revision:
+            q = self._query_now()
+        world = np.empty(q[5])
+        self._single(q, q[3], position, world)
         return world
 
     def worlds_at(self, positions: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
@@ -914,6 +922,8 @@ def _character_file(ch: dict[str, Any], source: object, keys: Any) -> Skeleton:
 
 
 _F64 = np.dtype(np.float64)
+#: See :meth:`Rig._query_now`.
+_Query = tuple[int, np.ndarray, Callable[..., int], Callable[..., int], int, tuple[int, int, int], bool]
 
 
 def _vec3(position: ArrayLike) -> np.ndarray:
