@@ -69,6 +69,8 @@ METHOD_NONE = 2
 
 _jit = kernel()
 _pjit = kernel(parallel=True)
+#: The single queries' entry points (a few µs each) keep the GIL (see :func:`puppet.engine.jit.kernel`).
+_gil_jit = kernel(release_gil=False)
 
 
 @_jit
@@ -1040,7 +1042,7 @@ def _finite3(x: Floats) -> bool:
     return math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2])
 
 
-@_jit
+@_gil_jit
 def pose_one(x: Floats, buf: Floats, out: Floats) -> int:
     """Handle ``x`` (3,) → ``out`` (3 + 9m,): the root, then the m rotations row-major.
 
@@ -1064,7 +1066,7 @@ def pose_one(x: Floats, buf: Floats, out: Floats) -> int:
                       _view(out, 3, (m, 3, 3), False), _view(ints, INT_HEADER + m, m, False), work)
 
 
-@_jit
+@_gil_jit
 def world_one(x: Floats, buf: Floats, world: Floats) -> int:
     """Handle ``x`` (3,) → world transforms (m, 4, 4) in place; returns as :func:`pose_one`."""
     if x.shape[0] != 3:
@@ -1347,7 +1349,7 @@ def _layered_into(xs: Floats, floats: Floats, ints: Ints, out: Floats, from_rest
     return bad
 
 
-@_jit
+@_gil_jit
 def layered_one(xs: Floats, buf: Floats, out: Floats) -> int:
     """Handles xs (L, 3), one per layer → the composed ``out`` (3 + 9m,).
 
@@ -1364,14 +1366,14 @@ def layered_one(xs: Floats, buf: Floats, out: Floats) -> int:
     return _layered_into(_borrow(xs), floats, ints, out, True)
 
 
-@_jit
+@_gil_jit
 def layered_shared(x: Floats, buf: Floats, out: Floats) -> int:
     """:func:`layered_one` with one handle ``x`` (3,) for every layer."""
     floats, ints = _unpack_buffer(buf)
     return _layered_into(_view(_borrow(x), 0, (1, 3), False), floats, ints, out, True)
 
 
-@_jit
+@_gil_jit
 def layered_over(xs: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
     """:func:`layered_one` composing onto ``out`` as given (e.g. a walking layer's pose), not onto rest."""
     return _layered_into(xs, floats, ints, out, False)
