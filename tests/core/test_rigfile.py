@@ -155,6 +155,68 @@ def test_single_queries_take_any_float64_vector_and_name_every_bad_one(wave):
     np.testing.assert_array_equal(wave.world_at(x), want)
 
 
+def test_world_at_fills_a_given_out_and_names_a_bad_one(wave):
+    """world_at(x, out=buf) fills and returns buf, identical to world_at(x); a wrong buffer is one line."""
+    x = np.array([0.05, 1.3, 0.42])
+    want = wave.world_at(x)
+    buf = np.full(want.shape, np.nan)
+    assert wave.world_at(x, out=buf) is buf
+    np.testing.assert_array_equal(buf, want)
+    frozen = np.empty(want.shape)
+    frozen.flags.writeable = False
+    m = len(wave.skeleton)
+    bad_outs = (np.empty(want.shape, np.float32), np.empty((m - 1, 4, 4)), np.empty((m, 4, 3)),
+                np.empty(want.shape, order="F"), np.empty((m, 4, 8))[:, :, :4], np.empty(want.shape)[::-1],
+                np.empty(16 * m), np.empty((1, m, 4, 4)), want.tolist(), frozen)
+    for bad in bad_outs:
+        with pytest.raises(ValueError, match=rf"^out: must be a writeable C-contiguous float64 array of shape "
+                                             rf"\({m}, 4, 4\)$"):
+            wave.world_at(x, out=bad)
+    # The handle's errors stay the handle's, and the rig keeps working.
+    with pytest.raises(ValueError, match=r"^position: must have shape \(3,\), got \(2,\)$"):
+        wave.world_at([0.0, 1.0], out=buf)
+    np.testing.assert_array_equal(wave.world_at(x, out=buf), want)
+    # Through the full pose (a mask) the same.
+    wave.set_mask(wave.skeleton.joints[:5])
+    np.testing.assert_array_equal(wave.world_at(x, out=buf), wave.world_at(x))
+    with pytest.raises(ValueError, match=r"^out: must be"):
+        wave.world_at(x, out=np.empty((m, 4, 4))[::-1])
+
+
+def test_single_queries_agree_across_threads_and_beyond_the_stack_scratch(rng):
+    """Single queries keep their scratch on the calling thread's stack (_kernels.STACK_FLOATS; larger
+    rigs allocate): threads querying at once get exactly the serial results, and a rig too large
+    for the stack scratch gives the batch's results."""
+    import threading
+
+    from puppet.engine import _kernels
+
+    rig = random_rig(rng, m=24, n=12)
+    xs = rng.uniform(-1, 1, size=(64, 3))
+    want = rig.worlds_at(xs)
+    got = np.empty((4, *want.shape))
+
+    def worker(t):
+        for _ in range(20):
+            for i, x in enumerate(xs):
+                got[t, i] = rig.world_at(x)
+
+    threads = [threading.Thread(target=worker, args=(t,)) for t in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for t in range(4):
+        np.testing.assert_array_equal(got[t], want)
+    big = random_rig(rng, m=200, n=400)
+    k, q = 3 + 9 * 200, 400 + 4
+    assert _kernels.single_work_size(k, q) + k > _kernels.STACK_FLOATS  # world_one's scratch is allocated
+    xs = rng.uniform(-1, 1, size=(3, 3))
+    for x, w, p in zip(xs, big.worlds_at(xs), big.poses_at(xs).rotations, strict=True):
+        np.testing.assert_array_equal(big.world_at(x), w)
+        np.testing.assert_array_equal(big.pose_at(x).rotations, p)
+
+
 def run_cli(*args):
     return subprocess.run([sys.executable, "-m", "puppet", *args], capture_output=True, text=True, timeout=120)
 

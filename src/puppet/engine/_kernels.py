@@ -1068,13 +1068,17 @@ def pose_one(x: Floats, buf: Floats, out: Floats) -> int:
 
 @_gil_jit
 def world_one(x: Floats, buf: Floats, world: Floats) -> int:
-    """Handle ``x`` (3,) → world transforms (m, 4, 4) in place; returns as :func:`pose_one`."""
+    """Handle ``x`` (3,) → world transforms (m, 4, 4) in place; returns as :func:`pose_one`,
+    or −3 if ``world`` is not (m, 4, 4) C-contiguous (its shape and strides as handed over:
+    a caller's reused array is checked here, where it costs nothing)."""
     if x.shape[0] != 3:
         return -2
     if not _finite3(x):
         return -1
     floats, ints = _unpack_buffer(buf)
     centers, mu, dirs, coef, offsets, parents, kernel, method, k, m = _unpack(floats, ints)
+    if world.shape != (m, 4, 4) or world.strides != (128, 32, 8):
+        return -3
     size = single_work_size(k, coef.shape[0])
     work = _stack_scratch()
     if size + 3 + 9 * m > STACK_FLOATS:

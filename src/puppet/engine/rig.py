@@ -652,16 +652,42 @@ class Rig:
         self._report(_kernels.poses_many(xs, floats, ints, root, rot, ok), ok)
         return xs, root, rot
 
-    def world_at(self, position: ArrayLike) -> np.ndarray:
-        """World transforms (m, 4, 4) of every joint at handle ``position``."""
-        if self._ik_index is not None or self._mask is not None:
-            return self.skeleton.world(self.pose_at(position))
+    def world_at(self, position: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
+        """World transforms (m, 4, 4) of every joint at handle ``position``.
+
+        ``out``, a writeable C-contiguous float64 array (m, 4, 4), if given, is filled and
+        returned (a live loop then allocates nothing per frame); otherwise a new array is.
+        """
+        # The path of every live frame: as few Python steps as it can (_single's body
+        # written out; the kernel checks the handle's length and finiteness and out's
+        # shape and layout).
         q = self._query
         if q[0] != self.revision:
             q = self._query_now()
-        world = np.empty(q[5])
-        self._single(q, q[3], position, world)
-        return world
+        if out is None:
+            out = np.empty(q[5])
+        elif not (type(out) is np.ndarray and out.dtype is _F64 and out.ndim == 3 and out.flags.writeable):
+            self._bad_out(out, q[5])
+        if q[6]:  # IK or a mask: through the full pose
+            world = self.skeleton.world(self.pose_at(position))
+            if out.shape != world.shape or not out.flags.c_contiguous:
+                self._bad_out(out, q[5])
+            out[...] = world
+            return out
+        x = position if type(position) is np.ndarray and position.dtype is _F64 and position.ndim == 1 \
+            else _vec3(position)
+        bad = q[3](x, q[1], out)
+        if bad:
+            if bad == -3:
+                self._bad_out(out, q[5])
+            self._single_status(bad, _kernels.model_parts(q[1])[1], position)
+        else:
+            self._unconverged = ()
+        return out
+
+    @staticmethod
+    def _bad_out(out: object, shape: tuple[int, ...]) -> None:
+        raise ValueError(f"out: must be a writeable C-contiguous float64 array of shape {shape}")
 
     def worlds_at(self, positions: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
         """Batched :meth:`world_at`: (N, 3) → (N, m, 4, 4).
