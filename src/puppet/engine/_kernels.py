@@ -30,7 +30,7 @@ import numpy as np
 from llvmlite import ir as llvmir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
-from numba.np.arrayobj import populate_array
+from numba.np import arrayobj
 from numpy.typing import NDArray
 
 from .jit import kernel, prange
@@ -1016,6 +1016,11 @@ def model_parts(buf: Floats) -> tuple[Floats, Ints]:
     return buf[1 + ni:], ints
 
 
+#: numba's own helpers for building array structures in an intrinsic (untyped, hence Any).
+_populate_array = cast(Any, arrayobj.populate_array)
+_unpack_tuple = cast(Any, cgutils.unpack_tuple)
+
+
 def _view_intrinsic(typingctx: Any, a: Any, start: Any, shape: Any, as_ints: Any) -> Any:
     """A C-contiguous view of the 1-D C-contiguous ``a`` from element ``start`` with ``shape``
     (an int or a tuple of ints), of a's dtype or (``as_ints`` True) its words as int64.
@@ -1028,7 +1033,7 @@ def _view_intrinsic(typingctx: Any, a: Any, start: Any, shape: Any, as_ints: Any
     """
     if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C"):
         return None
-    dims = list(shape) if isinstance(shape, types.BaseTuple) else [shape]
+    dims: list[Any] = [*cast(Any, shape)] if isinstance(shape, types.BaseTuple) else [shape]
     if not all(isinstance(d, types.Integer) for d in dims) or not isinstance(as_ints, types.BooleanLiteral):
         return None
     dtype = types.int64 if as_ints.literal_value else a.dtype
@@ -1037,18 +1042,18 @@ def _view_intrinsic(typingctx: Any, a: Any, start: Any, shape: Any, as_ints: Any
     def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
         ary = context.make_array(sig.args[0])(context, builder, args[0])
         at = context.cast(builder, args[1], sig.args[1], types.intp)
-        values = cgutils.unpack_tuple(builder, args[2]) if isinstance(sig.args[2], types.BaseTuple) else [args[2]]
+        values = _unpack_tuple(builder, args[2]) if isinstance(sig.args[2], types.BaseTuple) else [args[2]]
         sizes = [context.cast(builder, v, t, types.intp) for v, t in zip(values, dims, strict=True)]
         lltype = context.get_data_type(dtype)
         itemsize = context.get_abi_sizeof(lltype)
-        strides = []
+        strides: list[Any] = []
         step = context.get_constant(types.intp, itemsize)
         for size in reversed(sizes):
             strides.insert(0, step)
             step = builder.mul(step, size)
         data = builder.bitcast(builder.gep(ary.data, [at]), lltype.as_pointer())
         out = context.make_array(ret)(context, builder)
-        populate_array(out, data=data, shape=sizes, strides=strides, itemsize=itemsize, meminfo=None)
+        _populate_array(out, data=data, shape=sizes, strides=strides, itemsize=itemsize, meminfo=None)
         return out._getvalue()
 
     return ret(a, start, shape, as_ints), codegen
@@ -1072,8 +1077,9 @@ def _stack_scratch_intrinsic(typingctx: Any) -> Any:
             slot = builder.alloca(llvmir.ArrayType(double, STACK_FLOATS))
             slot.align = 64
         out = context.make_array(ret)(context, builder)
-        populate_array(out, data=builder.bitcast(slot, double.as_pointer()), shape=[context.get_constant(types.intp, STACK_FLOATS)],
-                       strides=[context.get_constant(types.intp, 8)], itemsize=8, meminfo=None)
+        intp = context.get_value_type(types.intp)
+        _populate_array(out, data=builder.bitcast(slot, double.as_pointer()), shape=[intp(STACK_FLOATS)],
+                       strides=[intp(8)], itemsize=8, meminfo=None)
         return out._getvalue()
 
     return ret(), codegen
@@ -1090,7 +1096,7 @@ def _borrow_intrinsic(typingctx: Any, a: Any) -> Any:
     def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
         ary = context.make_array(sig.args[0])(context, builder, args[0])
         out = context.make_array(sig.return_type)(context, builder)
-        populate_array(out, data=ary.data, shape=ary.shape, strides=ary.strides, itemsize=ary.itemsize, meminfo=None)
+        _populate_array(out, data=ary.data, shape=ary.shape, strides=ary.strides, itemsize=ary.itemsize, meminfo=None)
         return out._getvalue()
 
     return a(a), codegen
