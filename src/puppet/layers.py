@@ -163,6 +163,16 @@ class Layer:
             raise LayerError(f"layer {self.name!r}: {err}; fix its mask") from None
 
 
+def _runs(idx: np.ndarray) -> list[tuple[int, int, int]]:
+    """Runs of consecutive values in ascending ``idx``: (first, last + 1, position in idx) each."""
+    if len(idx) == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx) != 1) + 1
+    starts = np.concatenate([[0], cut])
+    stops = np.concatenate([cut, [len(idx)]])
+    return [(int(idx[a]), int(idx[b - 1]) + 1, int(a)) for a, b in zip(starts, stops)]
+
+
 class LayeredRig:
     """Layers of key sets on one skeleton, composed into one pose.
 
@@ -523,7 +533,12 @@ class LayeredRig:
         else:
             n = next(iter(given.values())).root.shape[0] if given else 0
         root = np.repeat(self._rest.root[None], n, axis=0)
-        rot = np.repeat(self._rest.rotations[None], n, axis=0)
+        # Only the joints no override layer writes first start from rest (a take's rotations
+        # are tens of megabytes: filling them all with rest and overwriting most cost more
+        # than the composition).
+        rot = np.empty((n, *self._rest.rotations.shape))
+        for a, b, _k in _runs(self._starts_at_rest([x for x in layers if x.name in given or len(x.rig)])):
+            rot[:, a:b] = self._rest.rotations[a:b]
         at = 0
         for layer in layers:
             rig = layer.rig
@@ -540,6 +555,20 @@ class LayeredRig:
             self._compose_into(layer, r, sub, root, rot)
         return Pose(root, rot, copy=False)  # made here, tens of megabytes for a take
 
+    def _starts_at_rest(self, writers: list[Layer]) -> np.ndarray:
+        """Joints (ascending) that a batch composed of ``writers`` (in order) must fill with rest first.
+
+        All but those whose first writer is an override layer (it replaces them whole).
+        """
+        m = len(self.skeleton)
+        replaced, touched = np.zeros(m, dtype=bool), np.zeros(m, dtype=bool)
+        for x in writers:
+            idx = x.rig.mask_indices
+            if x.mode == "override":
+                replaced[idx] |= ~touched[idx]
+            touched[idx] = True
+        return np.flatnonzero(~replaced)
+
     def _compose_into(self, layer: Layer, r, sub, root, rot) -> None:
         """Compose one layer's (root, masked rotations) into ``root``/``rot`` (single or batched)."""
         idx = layer.rig.mask_index  # None: the layer masks every joint
@@ -547,6 +576,11 @@ class LayeredRig:
         if layer.mode == "override":
             if idx is None:
                 rot[...] = sub
+            elif rot.ndim == 4:
+                # A batch: one slice copy per run of consecutive joints (numpy's fancy-index
+                # assignment along the joint axis took 3–4× as long on a take).
+                for a, b, k in _runs(idx):
+                    rot[:, a:b] = sub[:, k:k + b - a]
             else:
                 rot[..., idx, :, :] = sub
             if holds_root:

@@ -251,3 +251,27 @@ def test_a_given_pose_stands_in_for_its_layer(wave, rng):
                                atol=1e-12)
     np.testing.assert_allclose(out.rotations[sk.index("spine")], low.rig.pose_at(hs[0]).rotations[sk.index("spine")],
                                atol=1e-12)
+
+
+def test_a_batch_fills_with_rest_only_what_no_override_replaces_first(wave, rng):
+    """The batch starts from rest only where needed: every mix of layers still composes as pose_at does."""
+    sk = wave.skeleton
+    lr = LayeredRig(sk)
+    body = lr.add_layer("body", [j for j in sk.joints if j not in ARM + ("head",)][::2])  # runs of one joint
+    sway = lr.add_layer("sway", ["chest", "head", "r_elbow"], mode="additive")  # on body, on rest, on rest
+    keyless = lr.add_layer("keyless", ["neck", "l_wrist"])  # no keys: never written, stays what is below
+    wrist = lr.add_layer("wrist", ["r_elbow", "r_wrist"])  # an override above the additive one
+    for layer in (body, sway, wrist):
+        _fill(layer, rng)
+    assert len(keyless.rig) == 0
+    hs = rng.uniform(-0.4, 0.4, size=(4, 30, 3)) + (0, 1.2, 0.4)
+    batch = lr.poses_at(hs)
+    rest = sk.rest_pose()
+    untouched = [j for j, name in enumerate(sk.joints)
+                 if name not in body.rig.mask + sway.rig.mask + wrist.rig.mask]
+    assert untouched
+    for i in (0, 13, 29):
+        one = lr.pose_at(hs[:, i])
+        np.testing.assert_allclose(batch.rotations[i], one.rotations, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.root[i], one.root, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(batch.rotations[i, untouched], rest.rotations[untouched])

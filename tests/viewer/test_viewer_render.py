@@ -190,7 +190,8 @@ def test_render_benchmark_section_reports_frame_times():
     for field in ("scene_us", "draw_nomsaa_ms", "draw_msaa4_ms", "frame_readback_nomsaa_ms", "frame_readback_msaa4_ms",
                   "skinned_draw_ms", "skinned_vs_box", "skinned_double_sided_vs_box", "skinned_cpu_ms",
                   "skinned_vs_box_cpu", "skinned_double_sided_vs_box_cpu", "import_5mb_glb_ms",
-                  "take_view_plain_cpu_ms", "take_view_layered_cpu_ms", "take_view_layered_vs_plain"):
+                  "take_view_plain_cpu_ms", "take_view_layered_cpu_ms", "take_view_layered_vs_plain",
+                  "take_view_plain_wall_ms", "take_view_layered_wall_ms"):
         assert res["json"][field] > 0
 
 

@@ -171,6 +171,9 @@ def _skinned(box_rig, handles, cam, frames: int, out: dict) -> list:
 def take_view_cost(samples: int = 72_000, rounds: int = 5) -> dict:
     """CPU seconds (every thread) of one whole-take view redraw after a key moved, medians of ``rounds`` in turns.
 
+    ``plain_wall`` / ``layered_wall``: the same redraws' wall-clock seconds (both cores
+    work on the batch and the true rotations; on a loaded machine wall time is mostly waiting).
+
     ``plain``: the wave rig along a take of ``samples`` handle samples at 120 Hz
     (:meth:`puppet.viewer.take_view.TakeView.update`); ``layered``: the same keys as three
     layers (body, left arm, right arm) along a layered take of three tracks of that
@@ -198,15 +201,19 @@ def take_view_cost(samples: int = 72_000, rounds: int = 5) -> dict:
     arm = lr.layer("left arm").rig
     key, arm_key = rig.keys[1].position.copy(), arm.keys[1].position.copy()
     cpu: dict[str, list[float]] = {"plain": [], "layered": []}
+    wall: dict[str, list[float]] = {"plain": [], "layered": []}
     for i in range(rounds):
         rig.move_key(1, key + [0.0, 0.0, 0.001 * (i + 1)])
         plain.update(rig, body)
         cpu["plain"].append(plain.cpu_seconds)
+        wall["plain"].append(plain.seconds)
         arm.move_key(1, arm_key + [0.0, 0.0, 0.001 * (i + 1)])
         layered.update_take(lr, take)
         cpu["layered"].append(layered.cpu_seconds)
+        wall["layered"].append(layered.seconds)
     return {"samples": samples, "plain": float(np.median(cpu["plain"])),
-            "layered": float(np.median(cpu["layered"])), "layered_samples": layered.samples}
+            "layered": float(np.median(cpu["layered"])), "layered_samples": layered.samples,
+            "plain_wall": float(np.median(wall["plain"])), "layered_wall": float(np.median(wall["layered"]))}
 
 
 def _take_view(out: dict, quick: bool) -> list:
@@ -216,10 +223,13 @@ def _take_view(out: dict, quick: bool) -> list:
     out["take_view_plain_cpu_ms"] = round(cost["plain"] * 1000, 1)
     out["take_view_layered_cpu_ms"] = round(cost["layered"] * 1000, 1)
     out["take_view_layered_vs_plain"] = round(cost["layered"] / cost["plain"], 3)
+    out["take_view_plain_wall_ms"] = round(cost["plain_wall"] * 1000, 1)
+    out["take_view_layered_wall_ms"] = round(cost["layered_wall"] * 1000, 1)
     return [[f"whole-take view redraw, {n:,} samples, plain rig", f"{cost['plain'] * 1000:.0f} ms",
-             "CPU time, every thread, after a key moved"],
+             f"CPU time, every thread, after a key moved (wall {cost['plain_wall'] * 1000:.0f} ms; target < 100 ms)"],
             [f"  the same length, three layers ({cost['layered_samples']:,} frames)",
-             f"{cost['layered'] * 1000:.0f} ms", f"{cost['layered'] / cost['plain']:.2f}× the plain take"]]
+             f"{cost['layered'] * 1000:.0f} ms", f"{cost['layered'] / cost['plain']:.2f}× the plain take "
+             f"(wall {cost['layered_wall'] * 1000:.0f} ms)"]]
 
 
 if __name__ == "__main__":  # pragma: no cover
