@@ -110,10 +110,11 @@ def test_a_take_sized_batch_in_parallel_equals_the_serial_one(rng):
     pose = Pose(np.zeros((n, 3)), mats)
     exact = pose.exact_rotations().rotations
     serial = mats.copy()
-    traces = np.empty(serial.size // 9)
-    _kernels._polish_serial(serial.reshape(-1), 4, traces, True)
+    cosines = np.empty(serial.size // 9)
+    _kernels._polish_serial(serial.reshape(-1), 4, cosines, True)
     np.testing.assert_array_equal(exact, serial)
     np.testing.assert_array_equal(pose.exact_angles(), angle_of(serial))
+    np.testing.assert_array_equal(np.arccos(cosines).reshape(n, 4), angle_of(serial))
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])

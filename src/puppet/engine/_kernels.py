@@ -474,17 +474,17 @@ def _polish_lanes(w: Floats) -> None:
 
 
 @_jit
-def _polish_range(flat: Floats, m: int, start: int, stop: int, traces: Floats, keep: bool) -> None:
+def _polish_range(flat: Floats, m: int, start: int, stop: int, cosines: Floats, keep: bool) -> None:
     """True rotations of poses start..stop of ``flat`` (N·m·9: N poses of m joints' 3×3, row-major).
 
     The lanes hold the same joint of LANES consecutive poses: consecutive frames of a take
     are close, so the lanes need nearly the same number of steps. ``keep``: write the
-    rotations over ``flat``; and/or their traces into ``traces`` (N·m,) when it has N·m
-    entries (else it is ignored).
+    rotations over ``flat``; and/or the cosines of their angles into ``cosines`` (N·m,)
+    when it has N·m entries (else it is ignored).
     """
     w = np.empty(LANE_ROWS * LANES)
     r = np.empty((3, 3))
-    want_traces = traces.shape[0] * 9 == flat.shape[0]
+    want_cosines = cosines.shape[0] * 9 == flat.shape[0]
     for p0 in range(start, stop, LANES):
         nl = min(LANES, stop - p0)
         for j in range(m):
@@ -506,35 +506,37 @@ def _polish_range(flat: Floats, m: int, start: int, stop: int, traces: Floats, k
                 if keep:
                     for e in range(9):
                         flat[i * np.uint64(9) + np.uint64(e)] = w[_OUT + e * LANES + ln]
-                if want_traces:
-                    # Summed as numpy's trace sums (angle_of takes it from there).
-                    traces[i] = w[_OUT + ln] + w[_OUT + 4 * LANES + ln] + w[_OUT + 8 * LANES + ln]
+                if want_cosines:
+                    # angle_of's steps exactly: numpy's trace (summed in this order), −1, /2, clipped.
+                    c = (w[_OUT + ln] + w[_OUT + 4 * LANES + ln] + w[_OUT + 8 * LANES + ln] - 1.0) / 2.0
+                    cosines[i] = min(max(c, -1.0), 1.0)
 
 
 @_jit
-def _polish_serial(flat: Floats, m: int, traces: Floats, keep: bool) -> None:
-    _polish_range(flat, m, 0, flat.shape[0] // (9 * m), traces, keep)
+def _polish_serial(flat: Floats, m: int, cosines: Floats, keep: bool) -> None:
+    _polish_range(flat, m, 0, flat.shape[0] // (9 * m), cosines, keep)
 
 
 @_pjit
-def _polish_parallel(flat: Floats, m: int, traces: Floats, keep: bool) -> None:
+def _polish_parallel(flat: Floats, m: int, cosines: Floats, keep: bool) -> None:
     # Blocks of CHUNK poses on numba's threads: each matrix is done alone, so the result
     # is the serial one whatever the split.
     n = flat.shape[0] // (9 * m)
     for c in prange((n + CHUNK - 1) // CHUNK):
-        _polish_range(flat, m, c * CHUNK, min(n, (c + 1) * CHUNK), traces, keep)
+        _polish_range(flat, m, c * CHUNK, min(n, (c + 1) * CHUNK), cosines, keep)
 
 
-def polish_many(mats: Floats, joints: int = 1, traces: Floats | None = None, keep: bool = True) -> None:
+def polish_many(mats: Floats, joints: int = 1, cosines: Floats | None = None, keep: bool = True) -> None:
     """The nearest rotation of every matrix of ``mats`` (K, 3, 3), in place when ``keep``.
 
     ``mats`` holds K / ``joints`` poses of ``joints`` matrices each (a batch of poses
     flattened; any K matrices with ``joints=1``): the same joint of consecutive poses
-    shares lanes. ``traces`` (K,), if given, receives each rotation's trace (summed as
-    ``np.trace`` sums: :func:`puppet.engine.rotation.angle_of` makes the angle of it).
+    shares lanes. ``cosines`` (K,), if given, receives the cosine of each rotation's angle
+    as :func:`puppet.engine.rotation.angle_of` computes it (``(trace − 1)/2`` clipped to
+    [−1, 1], in its order of operations), whose arccos is that angle.
     In parallel from ``PARALLEL_FROM`` × ``CHUNK`` matrices, as :func:`orthonormalize_many`.
     """
-    out = np.empty(0) if traces is None else traces
+    out = np.empty(0) if cosines is None else cosines
     flat = mats.reshape(-1)  # C-contiguous (K, 3, 3): a view
     if mats.shape[0] < PARALLEL_FROM * CHUNK:
         _polish_serial(flat, joints, out, keep)

@@ -173,12 +173,7 @@ def rot_z(angle: ArrayLike) -> np.ndarray:
 def angle_of(mats: ArrayLike) -> np.ndarray:
     """Rotation angle in radians of (..., 3, 3) rotations, in [0, π]."""
     m = np.asarray(mats, dtype=np.float64)
-    return angle_of_trace(np.trace(m, axis1=-2, axis2=-1))
-
-
-def angle_of_trace(trace: ArrayLike) -> np.ndarray:
-    """Rotation angle in radians, [0, π], of rotations with these traces (..., ): acos((tr − 1)/2)."""
-    cos = (np.asarray(trace, dtype=np.float64) - 1.0) / 2.0
+    cos = (np.trace(m, axis1=-2, axis2=-1) - 1.0) / 2.0
     out: np.ndarray = np.arccos(np.clip(cos, -1.0, 1.0))
     return out
 

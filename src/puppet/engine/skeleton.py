@@ -395,15 +395,15 @@ class Pose:
         ``puppet plot``).
         """
         from . import _kernels
-        from .rotation import angle_of_trace
 
         rot = np.ascontiguousarray(self.rotations, dtype=np.float64)
         if not rot.flags.writeable:  # one compiled signature: the kernel's matrices are writable (not written)
             rot = rot.copy()
         flat = rot.reshape(-1, 3, 3)
-        traces = np.empty(flat.shape[0])
-        _kernels.polish_many(flat, rot.shape[-3], traces, keep=False)
-        return angle_of_trace(traces.reshape(rot.shape[:-2]))
+        cos = np.empty(flat.shape[0])
+        _kernels.polish_many(flat, rot.shape[-3], cos, keep=False)
+        angles: np.ndarray = np.arccos(cos, out=cos)  # angle_of's last step (numpy's arccos, as there)
+        return angles.reshape(rot.shape[:-2])
 
     def __repr__(self) -> str:
         shape = f"batch of {len(self)}" if self.batched else f"{self.rotations.shape[0]} joints"
