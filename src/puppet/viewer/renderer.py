@@ -206,6 +206,7 @@ class Renderer:
 
         self._lines_vbo = ctx.buffer(reserve=4096 * 6 * 4, dynamic=True)
         self._lines_capacity = 4096
+        self._lines_data = np.empty((self._lines_capacity, 6), dtype=np.float32)  # staging for the line buffer
         self.lines_vao = ctx.vertex_array(
             self.lines_prog, [(self._lines_vbo, "3f 3f", "in_position", "in_color")]
         )
@@ -389,26 +390,31 @@ class Renderer:
         ``pairs`` (points (2k, 3), colour), drawn as separate segments, go after them;
         returns (the polylines' ranges, the pairs' (first, count) or None).
         """
-        arrays, ranges, first = [], [], 0
-        for pts, color in segments:
-            pts = np.asarray(pts, dtype=np.float32).reshape(-1, 3)
+        pieces = [(np.asarray(pts).reshape(-1, 3), color) for pts, color in segments]
+        if pairs is not None and len(pairs[0]) >= 2:
+            pieces.append((np.asarray(pairs[0]).reshape(-1, 3), pairs[1]))
+            with_pairs = True
+        else:
+            with_pairs = False
+        total = sum(len(pts) for pts, _ in pieces if len(pts) >= 2)
+        if total == 0:
+            return [], None
+        if total > self._lines_capacity:
+            self._lines_capacity = 2 * total
+            self._lines_vbo.orphan(self._lines_capacity * 6 * 4)
+            self._lines_data = np.empty((self._lines_capacity, 6), dtype=np.float32)
+        # Filled in place, not stacked: a 72,000-point path was ~9 ms of every frame
+        # (float32 copies, a tiled colour, hstack, vstack and tobytes) on the window's thread.
+        data, ranges, first = self._lines_data, [], 0
+        for pts, color in pieces:
             if len(pts) < 2:
                 continue
-            arrays.append(np.hstack([pts, np.tile(np.asarray(color, np.float32), (len(pts), 1))]))
+            data[first:first + len(pts), :3] = pts
+            data[first:first + len(pts), 3:] = color
             ranges.append((first, len(pts)))
             first += len(pts)
-        pair_range = None
-        if pairs is not None and len(pairs[0]) >= 2:
-            pts = np.asarray(pairs[0], dtype=np.float32).reshape(-1, 3)
-            arrays.append(np.hstack([pts, np.tile(np.asarray(pairs[1], np.float32), (len(pts), 1))]))
-            pair_range = (first, len(pts))
-        if not arrays:
-            return [], None
-        data = np.vstack(arrays)
-        if len(data) > self._lines_capacity:
-            self._lines_capacity = 2 * len(data)
-            self._lines_vbo.orphan(self._lines_capacity * 6 * 4)
-        self._lines_vbo.write(data.tobytes())
+        pair_range = ranges.pop() if with_pairs else None
+        self._lines_vbo.write(data[:first].data)
         return ranges, pair_range
 
     # -- drawing ------------------------------------------------------------------
