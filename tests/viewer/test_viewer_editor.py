@@ -247,6 +247,28 @@ def test_path_recorder_records_plays_loops_and_seeks():
     np.testing.assert_allclose(rec.update(0.2, None), [0.4, 1.0, 0.0])
 
 
+def test_a_long_recorded_path_grows_in_place_and_a_path_handed_out_never_changes():
+    rec = PathRecorder()
+    rec.record()
+    for i in range(3000):  # past the first buffers' size, so they grow twice
+        rec.update(0.01, np.array([i * 1e-3, 1.0, -i * 1e-3]))
+        if i == 10:
+            early, early_times = rec.path, rec.times
+    assert rec.path.shape == (3000, 3) and rec.times.shape == (3000,)
+    np.testing.assert_array_equal(rec.path[:, 0], np.arange(3000) * 1e-3)
+    np.testing.assert_array_equal(rec.path[:, 2], -np.arange(3000) * 1e-3)
+    np.testing.assert_allclose(rec.times, np.arange(3000) * 0.01, atol=1e-9)
+    assert rec.duration == pytest.approx(29.99)
+    with pytest.raises(ValueError):
+        rec.path[0, 0] = 5.0  # read-only: every frame shares it
+    rec.stop()
+    rec.record()  # a new recording starts from nothing, and leaves the old path as it was
+    rec.update(0.01, np.array([9.0, 9.0, 9.0]))
+    assert rec.path.shape == (1, 3) and rec.duration == 0.0
+    assert early.shape == (11, 3) and early_times.shape == (11,)
+    np.testing.assert_array_equal(early[:, 0], np.arange(11) * 1e-3)
+
+
 def test_editor_playback_moves_the_handle_and_the_pose(editor):
     start = editor.handle.copy()
     editor.playback.record()

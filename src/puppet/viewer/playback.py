@@ -125,39 +125,62 @@ class PathRecorder(Playback):
 
     def __init__(self) -> None:
         super().__init__()
-        self._times: list[float] = []
-        self._points: list[np.ndarray] = []
+        self._clear()
+
+    def _clear(self) -> None:
+        # Growing arrays, not lists: every frame reads the whole path several times (drawing
+        # it, the whole-take view) and playing reads it too; rebuilding a 10-minute path
+        # from a list of samples cost tens of ms each time. Fresh arrays at each recording,
+        # so a path handed out earlier never changes.
+        self._times_buf = np.empty(1024, dtype=np.float64)
+        self._points_buf = np.empty((1024, 3), dtype=np.float64)
+        self._count = 0
+
+    def _append(self, t: float, handle: np.ndarray) -> None:
+        if self._count == len(self._times_buf):
+            self._times_buf = np.concatenate([self._times_buf, np.empty_like(self._times_buf)])
+            self._points_buf = np.concatenate([self._points_buf, np.empty_like(self._points_buf)])
+        self._times_buf[self._count] = t
+        self._points_buf[self._count] = handle
+        self._count += 1
 
     @property
     def duration(self) -> float:
-        return self._times[-1] if self._times else 0.0
+        return float(self._times_buf[self._count - 1]) if self._count else 0.0
 
     @property
     def path(self) -> np.ndarray:
-        return np.array(self._points, dtype=np.float64).reshape(-1, 3)
+        """The recorded handles (k, 3), metres, world frame (a read-only view)."""
+        view = self._points_buf[:self._count]
+        view.flags.writeable = False
+        return view
 
     @property
     def times(self) -> np.ndarray:
-        return np.array(self._times, dtype=np.float64)
+        """The samples' times (k,), seconds from the first (a read-only view)."""
+        view = self._times_buf[:self._count]
+        view.flags.writeable = False
+        return view
 
     def record(self) -> None:
-        self._times, self._points, self._t = [], [], 0.0
+        self._clear()
+        self._t = 0.0
         self.state = "recording"
 
     def stop(self) -> None:
         self.state = "idle"
-        if not self._times:
+        if not self._count:
             self._t = 0.0
 
     def play(self) -> None:
-        if not self._times:
+        if not self._count:
             raise PuppetError("nothing recorded yet: press Record, move the handle, then Stop")
         self._play()
 
     def seek(self, t: float) -> None:
         """Jump to ``t`` seconds; scrubbing a stopped recording shows it (paused)."""
         super().seek(t)
-        if self.state == "idle" and self._times:
+        if self.state == "idle" and self._count:
             self.state = "paused"
 
     def sample(self, t: float) -> np.ndarray:
@@ -169,14 +192,13 @@ class PathRecorder(Playback):
 
     def update(self, dt: float, handle: np.ndarray) -> np.ndarray | None:
         if self.state == "recording":
-            if self._times:
+            if self._count:
                 self._t += max(float(dt), 0.0)
-            self._times.append(self._t)
-            self._points.append(np.array(handle, dtype=np.float64))
+            self._append(self._t, handle)
             return None
         if self.state == "playing":
             self._advance(dt)
             return self.sample(self._t)
-        if self.state == "paused" and self._times:
+        if self.state == "paused" and self._count:
             return self.sample(self._t)
         return None
