@@ -577,6 +577,12 @@ def _lanes_product_intrinsic(typingctx: Any, vals: Any, basis: Any, coef: Any) -
 _lanes_product = cast("Callable[[Floats, Floats, Floats], None]", intrinsic(_lanes_product_intrinsic))
 
 
+#: How many joints ahead forward kinematics prefetches the lines it will write.
+AHEAD = 1
+#: Bytes of a cache line.
+LINE = 64
+
+
 def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: Any, j: Any, p: Any, world: Any,
                         at: Any, nl: Any) -> Any:
     """Joint j's world transform for the LANES poses of a block, across the lanes.
@@ -659,6 +665,9 @@ def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: 
                 mixed[name] = (builder.shuffle_vector(c0, c1, order), builder.shuffle_vector(c2, c3, order))
             picks.append(mixed)
         last = llvmir.Constant(row4, [double(0.0), double(0.0), double(0.0), double(1.0)])
+        i8 = llvmir.IntType(8)
+        prefetch = cg.get_or_insert_function(
+            builder.module, llvmir.FunctionType(llvmir.VoidType(), [i8.as_pointer(), i32, i32, i32]), "llvm.prefetch")
         for ln in range(LANES):
             with builder.if_then(builder.icmp_signed("<", i64(ln), nl_)):
                 pose = builder.add(builder.mul(builder.add(at_, i64(ln)), m), j_)
@@ -675,6 +684,14 @@ def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: 
                         out = last
                     builder.store(out, builder.bitcast(builder.gep(base, [i64(4 * a)]), row4.as_pointer()),
                                   align=8)
+                # Ask for the lines of this pose's joint AHEAD joints on now, to be written
+                # (a write prefetch): a large batch's output is not in any cache, and its
+                # stores would otherwise each wait for their line to be read in, stalling the
+                # orthonormalization behind them. Its 128 bytes touch at most 3 lines; past
+                # the end of the output a prefetch is only a hint, never a fault.
+                ahead = builder.bitcast(builder.gep(base, [i64(16 * AHEAD)]), i8.as_pointer())
+                for byte in (0, LINE, 127):
+                    builder.call(prefetch, [builder.gep(ahead, [i64(byte)]), i32(1), i32(3), i32(1)])
         return context.get_dummy_value()
 
     return sig, codegen
@@ -683,6 +700,41 @@ def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: 
 #: :func:`_fk_lanes_intrinsic` as kernels call it:
 #: ``_fk_lanes(chain, w, vals, offsets, j, parent, world, at, nl)``.
 _fk_lanes = cast("Callable[..., None]", intrinsic(_fk_lanes_intrinsic))
+
+
+def _copy_lanes_intrinsic(typingctx: Any, dst: Any, at: Any, src: Any, start: Any, rows: Any) -> Any:
+    """Rows start..start + rows of LANES floats of ``src`` to rows at.. of ``dst``, as whole vectors.
+
+    What ``dst[a:b] = src[c:d]`` means, without what numba compiles that to (a scalar copy
+    with broadcasting and wrap-around index arithmetic per element and a reference count
+    for the slice: ~400 instructions for a joint's 9 rows). Both 1-D C-contiguous float64.
+    """
+    for a in (dst, src):
+        if not (isinstance(a, types.Array) and a.ndim == 1 and a.layout == "C" and a.dtype == types.float64):
+            return None
+    sig = types.void(dst, types.intp, src, types.intp, types.intp)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        cg = cast(Any, cgutils)  # numba's code-generation helpers are untyped
+        vec = llvmir.VectorType(llvmir.DoubleType(), LANES)
+        i64 = llvmir.IntType(64)
+        dst_a = context.make_array(signature.args[0])(context, builder, args[0])
+        src_a = context.make_array(signature.args[2])(context, builder, args[2])
+        at_, start_, rows_ = args[1], args[3], args[4]
+
+        def row(data: Any, r: Any) -> Any:
+            return builder.bitcast(builder.gep(data, [builder.mul(r, i64(LANES))]), vec.as_pointer())
+
+        with cg.for_range(builder, rows_) as loop:
+            v = builder.load(row(src_a.data, builder.add(start_, loop.index)), align=8)
+            builder.store(v, row(dst_a.data, builder.add(at_, loop.index)), align=8)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+#: :func:`_copy_lanes_intrinsic` as kernels call it: ``_copy_lanes(dst, at, src, start, rows)``.
+_copy_lanes = cast("Callable[[Floats, int, Floats, int, int], None]", intrinsic(_copy_lanes_intrinsic))
 
 
 def _basis_lanes_intrinsic(typingctx: Any, lanes: Any, xs: Any, lo: Any, nl: Any, centers: Any, mu: Any,
@@ -951,10 +1003,9 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
     bad = 0
     if upto == 0:
         return bad
-    flat = work[:k * LANES]
     for j in range(m):
         # The joint's 9 channels of every lane are one contiguous run of vals: the input rows.
-        w[:9 * LANES] = flat[(3 + 9 * j) * LANES:(12 + 9 * j) * LANES]
+        _copy_lanes(w, 0, work, 3 + 9 * j, 9)
         counts[0] += orthonormalize_lanes(w, nl, method, m33)
         counts[2] += 1
         for ln in range(nl):
