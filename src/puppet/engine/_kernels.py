@@ -836,6 +836,12 @@ def _lanes_product_intrinsic(typingctx: Any, vals: Any, basis: Any, coef: Any) -
 _lanes_product = cast("Callable[[Floats, Floats, Floats], None]", intrinsic(_lanes_product_intrinsic))
 
 
+#: How many joints ahead forward kinematics prefetches the lines it will write.
+AHEAD = 1
+#: Bytes of a cache line.
+LINE = 64
+
+
 def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: Any, j: Any, p: Any, world: Any,
                         at: Any, nl: Any) -> Any:
     """Joint j's world transform for the LANES poses of a block, across the lanes.
@@ -918,6 +924,9 @@ def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: 
                 mixed[name] = (builder.shuffle_vector(c0, c1, order), builder.shuffle_vector(c2, c3, order))
             picks.append(mixed)
         last = llvmir.Constant(row4, [double(0.0), double(0.0), double(0.0), double(1.0)])
+        i8 = llvmir.IntType(8)
+        prefetch = cg.get_or_insert_function(
+            builder.module, llvmir.FunctionType(llvmir.VoidType(), [i8.as_pointer(), i32, i32, i32]), "llvm.prefetch")
         for ln in range(LANES):
             with builder.if_then(builder.icmp_signed("<", i64(ln), nl_)):
                 pose = builder.add(builder.mul(builder.add(at_, i64(ln)), m), j_)
@@ -934,6 +943,14 @@ def _fk_lanes_intrinsic(typingctx: Any, chain: Any, w: Any, vals: Any, offsets: 
                         out = last
                     builder.store(out, builder.bitcast(builder.gep(base, [i64(4 * a)]), row4.as_pointer()),
                                   align=8)
+                # Ask for the lines of this pose's joint AHEAD joints on now, to be written
+                # (a write prefetch): a large batch's output is not in any cache, and its
+                # stores would otherwise each wait for their line to be read in, stalling the
+                # orthonormalization behind them. Its 128 bytes touch at most 3 lines; past
+                # the end of the output a prefetch is only a hint, never a fault.
+                ahead = builder.bitcast(builder.gep(base, [i64(16 * AHEAD)]), i8.as_pointer())
+                for byte in (0, LINE, 127):
+                    builder.call(prefetch, [builder.gep(ahead, [i64(byte)]), i32(1), i32(3), i32(1)])
         return context.get_dummy_value()
 
     return sig, codegen
@@ -1218,7 +1235,6 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
     bad = 0
     if upto == 0:
         return bad
-    flat = work[:k * LANES]
     for j in range(m):
         # The joint's 9 channels of every lane are one contiguous run of vals: the input
         # rows, read in place (a slice copy into w cost as much as a step of the iteration).
