@@ -1238,7 +1238,7 @@ def _pose_lanes(xs: Floats, lo: int, nl: int, centers: Floats, mu: Floats, dirs:
     for j in range(m):
         # The joint's 9 channels of every lane are one contiguous run of vals: the input
         # rows, read in place (a slice copy into w cost as much as a step of the iteration).
-        counts[0] += orthonormalize_rows(flat, (3 + 9 * j) * LANES, w, nl, method, m33)
+        counts[0] += orthonormalize_rows(work, (3 + 9 * j) * LANES, w, nl, method, m33)
         counts[2] += 1
         for ln in range(nl):
             counts[1] += w[_STEPS + ln]
