@@ -70,8 +70,6 @@ METHOD_NONE = 2
 
 _jit = kernel()
 _pjit = kernel(parallel=True)
-#: The single queries' entry points (a few µs each) keep the GIL (see :func:`puppet.engine.jit.kernel`).
-_gil_jit = kernel(release_gil=False)
 
 
 @_jit
@@ -1416,7 +1414,7 @@ def _finite3(x: Floats) -> bool:
     return math.isfinite(x[0]) and math.isfinite(x[1]) and math.isfinite(x[2])
 
 
-@_gil_jit
+@_jit
 def pose_one(x: Floats, buf: Floats, out: Floats) -> int:
     """Handle ``x`` (3,) → ``out`` (3 + 9m,): the root, then the m rotations row-major.
 
@@ -1440,7 +1438,7 @@ def pose_one(x: Floats, buf: Floats, out: Floats) -> int:
                       _view(out, 3, (m, 3, 3), False), _view(ints, INT_HEADER + m, m, False), work)
 
 
-@_gil_jit
+@_jit
 def world_one(x: Floats, buf: Floats, world: Floats) -> int:
     """Handle ``x`` (3,) → world transforms (m, 4, 4) in place; returns as :func:`pose_one`,
     or −3 if ``world`` is not (m, 4, 4) C-contiguous (its shape and strides as handed over:
@@ -1727,7 +1725,7 @@ def _layered_into(xs: Floats, floats: Floats, ints: Ints, out: Floats, from_rest
     return bad
 
 
-@_gil_jit
+@_jit
 def layered_one(xs: Floats, buf: Floats, out: Floats) -> int:
     """Handles xs (L, 3), one per layer → the composed ``out`` (3 + 9m,).
 
@@ -1744,14 +1742,14 @@ def layered_one(xs: Floats, buf: Floats, out: Floats) -> int:
     return _layered_into(_borrow(xs), floats, ints, out, True)
 
 
-@_gil_jit
+@_jit
 def layered_shared(x: Floats, buf: Floats, out: Floats) -> int:
     """:func:`layered_one` with one handle ``x`` (3,) for every layer."""
     floats, ints = _unpack_buffer(buf)
     return _layered_into(_view(_borrow(x), 0, (1, 3), False), floats, ints, out, True)
 
 
-@_gil_jit
+@_jit
 def layered_over(xs: Floats, floats: Floats, ints: Ints, out: Floats) -> int:
     """:func:`layered_one` composing onto ``out`` as given (e.g. a walking layer's pose), not onto rest."""
     return _layered_into(xs, floats, ints, out, False)

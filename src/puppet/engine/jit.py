@@ -5,7 +5,7 @@ Every kernel is ``numba.njit`` with
 - ``cache=True``: the first run compiles (seconds) and writes the machine code
   beside the module in ``__pycache__``; later processes load it;
 - ``nogil=True``: a device reader thread and the viewer's frame loop run kernels
-  concurrently (except where a kernel asks to keep the GIL: see :func:`kernel`);
+  concurrently;
 - ``error_model="numpy"``: a division by zero gives inf / nan as numpy does, with
   no per-division check (callers validate their inputs before the kernel);
 - no fast-math, except ``contract=True``: fused multiply-add, which changes
@@ -26,13 +26,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 prange = numba.prange
 
 
-def kernel(*, parallel: bool = False, contract: bool = False, release_gil: bool = True) -> Callable[[F], F]:
+def kernel(*, parallel: bool = False, contract: bool = False) -> Callable[[F], F]:
     """The decorator compiling a function under the policy above.
-
-    ``release_gil=False`` keeps the GIL for the call: for entry points of a few
-    microseconds (a single query), where releasing and retaking it costs more than the
-    concurrency gains, and where, while another thread runs Python, retaking it can wait
-    for that thread's whole switch interval (5 ms) — a stall in the middle of a live frame.
 
     Examples
     --------
@@ -43,6 +38,6 @@ def kernel(*, parallel: bool = False, contract: bool = False, release_gil: bool 
     3.0
     """
     fastmath: bool | set[str] = {"contract"} if contract else False
-    decorator = numba.njit(cache=True, nogil=release_gil, error_model="numpy", fastmath=fastmath, parallel=parallel)
+    decorator = numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=fastmath, parallel=parallel)
     # A compiled kernel is called like the function it compiles.
     return cast("Callable[[F], F]", decorator)
