@@ -352,13 +352,15 @@ class Editor(LayerEditing):
         take = self.playback.shown_take()
         if take is not None and take.tracks is not None:
             view.update_take(self.layered, take, holding=holding)
-        elif len(self.playback.path) < 2:
+            return
+        path = self.playback.path  # once: a take's playback builds the whole path at each read
+        if len(path) < 2:
             view.clear()
         elif self.single_layer:
-            view.update(self.rig, self.playback.path, holding=holding)
+            view.update(self.rig, path, holding=holding)
         else:
             held = {x.name: self._handles[x] for x in self.layered.layers if x is not self.layer}
-            view.update(self.layered, self.playback.path, holding=holding, layer=self.layer.name, held=held)
+            view.update(self.layered, path, holding=holding, layer=self.layer.name, held=held)
 
     # -- undo -----------------------------------------------------------------------
     def _snapshot(self) -> _Snapshot:
