@@ -46,6 +46,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -55,6 +56,9 @@ from .engine.rig import FORMAT, Rig
 from .engine.skeleton import Pose, Skeleton
 from .errors import FileFormatError, PuppetError
 from .jsonfile import read_json
+
+if TYPE_CHECKING:
+    from .engine.scratch import Scratch
 
 #: The version of a rig file with layers.
 LAYERS_VERSION = 2
@@ -516,10 +520,15 @@ class LayeredRig:
             return arr
         return arr[self.names.index(layer.name)]
 
-    def poses_at(self, handles, given: Mapping[str, Pose] | None = None) -> Pose:
+    def poses_at(self, handles, given: Mapping[str, Pose] | None = None, out: Pose | None = None,
+                 work: Scratch | None = None) -> Pose:
         """Batched :meth:`pose_at`: handles (L, N, 3) in layer order, or a mapping name → (N, 3).
 
         ``given``: layer name → a batch Pose (N poses) standing in for that layer's rig.
+        ``out``: a batch Pose of N poses (writeable C-contiguous float64 arrays) filled and
+        returned; ``work``: a :class:`puppet.engine.scratch.Scratch` the layers' own results
+        are written into (each layer's masked joints, before they are composed). With both,
+        a take re-evaluated after every key edit allocates no take-sized array.
         """
         given = given or {}
         layers = self.active()
@@ -533,11 +542,21 @@ class LayeredRig:
             n = np.asarray(xs[0]).shape[0]
         else:
             n = next(iter(given.values())).root.shape[0] if given else 0
-        root = np.repeat(self._rest.root[None], n, axis=0)
+        m = self._m
+        if out is None:
+            root = np.repeat(self._rest.root[None], n, axis=0)
+            rot = np.empty((n, m, 3, 3))
+        else:
+            root, rot = out.root, out.rotations
+            for a, shape in ((root, (n, 3)), (rot, (n, m, 3, 3))):
+                if not (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape
+                        and a.flags.c_contiguous and a.flags.writeable):
+                    raise ValueError(f"out: must be a Pose of {n} poses of {m} joints in writeable C-contiguous "
+                                     "float64 arrays")
+            root[...] = self._rest.root
         # Only the joints no override layer writes first start from rest (a take's rotations
         # are tens of megabytes: filling them all with rest and overwriting most cost more
         # than the composition).
-        rot = np.empty((n, *self._rest.rotations.shape))
         for a, b, _k in _runs(self._starts_at_rest([x for x in layers if x.name in given or len(x.rig)])):
             rot[:, a:b] = self._rest.rotations[a:b]
         at = 0
@@ -552,9 +571,12 @@ class LayeredRig:
             at += 1
             if len(rig) == 0:
                 continue
-            r, sub = rig.masked_poses_at(x)  # the masked joints only: no full pose per layer
+            # The masked joints only: no full pose per layer.
+            mine = None if work is None else (work.array((layer.name, "root"), (n, 3)),
+                                              work.array((layer.name, "rotations"), (n, len(idx), 3, 3)))
+            r, sub = rig.masked_poses_at(x, out=mine)
             self._compose_into(layer, r, sub, root, rot)
-        return Pose(root, rot, copy=False)  # made here, tens of megabytes for a take
+        return Pose(root, rot, copy=False) if out is None else out  # made here, tens of megabytes for a take
 
     def _starts_at_rest(self, writers: list[Layer]) -> np.ndarray:
         """Joints (ascending) that a batch composed of ``writers`` (in order) must fill with rest first.

@@ -613,12 +613,25 @@ class Rig:
             pose = self._solve_ik(pose.exact_rotations(), _vec3(position))
         return pose
 
-    def poses_at(self, positions: ArrayLike) -> Pose:
-        """Batched :meth:`pose_at`: positions (N, 3) → a Pose with root (N, 3), rotations (N, m, 3, 3)."""
-        xs, root, rot = self._kernel_poses(positions)
+    def poses_at(self, positions: ArrayLike, out: Pose | None = None) -> Pose:
+        """Batched :meth:`pose_at`: positions (N, 3) → a Pose with root (N, 3), rotations (N, m, 3, 3).
+
+        ``out``, a batch Pose of N poses of this skeleton whose arrays are writeable
+        C-contiguous float64, if given, is filled and returned: re-evaluating a whole take
+        after every key edit then allocates (and page-faults) no take-sized array.
+        """
+        xs = self._check_positions(positions)
         n = xs.shape[0]
+        if out is not None:
+            self._check_out(out.root, out.rotations, n, len(self.skeleton))
+        direct = out is not None and self._mask is None and self._ik_index is None
+        _, root, rot = self._kernel_poses(xs, (out.root, out.rotations) if direct and out is not None else None)
         if self._mask is not None:
-            full = np.broadcast_to(self._rest.rotations, (n, *self._rest.rotations.shape)).copy()
+            if out is None:
+                full = np.broadcast_to(self._rest.rotations, (n, *self._rest.rotations.shape)).copy()
+            else:
+                full = out.rotations
+                full[...] = self._rest.rotations
             full[:, self._mask] = rot
             rot = full
         pose = _pose_raw(root, rot)
@@ -627,30 +640,62 @@ class Rig:
 
             e, chain = self._ik_index
             pose = ik.solve_batch(self.skeleton, pose.exact_rotations(), e, chain, xs)
-        return pose
+        if out is None:
+            return pose
+        if pose.root is not out.root:
+            out.root[...] = pose.root
+        if pose.rotations is not out.rotations:
+            out.rotations[...] = pose.rotations
+        return out
 
-    def masked_poses_at(self, positions: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+    def masked_poses_at(self, positions: ArrayLike,
+                        out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Batched :meth:`masked_at`: positions (N, 3) → (root (N, 3), rotations (N, k, 3, 3)).
 
         Row ``i`` of the rotations belongs to joint ``mask_indices[i]``; no full pose is
         built (what a layer of a long take composes). With IK, the IK-solved poses' rows.
+        ``out``: (root, rotations) of those shapes, writeable C-contiguous float64, filled
+        and returned (a layer of a take re-evaluated after every edit allocates nothing).
         """
         if self._ik_index is not None:
+            if out is not None:
+                self._check_out(*out, len(self._check_positions(positions)), len(self.mask_indices))
             pose = self.poses_at(positions)
-            return pose.root, (pose.rotations if self._mask is None else pose.rotations[:, self._mask])
-        _, root, rot = self._kernel_poses(positions)
+            root, rot = pose.root, (pose.rotations if self._mask is None else pose.rotations[:, self._mask])
+            if out is None:
+                return root, rot
+            out[0][...], out[1][...] = root, rot
+            return out
+        _, root, rot = self._kernel_poses(positions, out)
         return root, rot
 
-    def _kernel_poses(self, positions: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(xs (N, 3), root (N, 3), rotations (N, k, 3, 3)) as the kernel gives them: the masked joints only, no IK."""
+    def _kernel_poses(self, positions: ArrayLike, out: tuple[np.ndarray, np.ndarray] | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xs (N, 3), root (N, 3), rotations (N, k, 3, 3)) as the kernel gives them: the masked joints only, no IK.
+
+        ``out``: (root, rotations) to write them into (checked here).
+        """
         xs = self._check_positions(positions)
         floats, ints = self._packed()
         n, k = xs.shape[0], int(ints[3])
-        root = np.empty((n, 3))
-        rot = np.empty((n, k, 3, 3))
+        if out is None:
+            root = np.empty((n, 3))
+            rot = np.empty((n, k, 3, 3))
+        else:
+            root, rot = out
+            self._check_out(root, rot, n, k)
         ok = np.empty((n, k), dtype=np.bool_)
         self._report(_kernels.poses_many(xs, floats, ints, root, rot, ok), ok)
         return xs, root, rot
+
+    @staticmethod
+    def _check_out(root: object, rot: object, n: int, k: int) -> None:
+        """One line naming ``out`` unless root is (n, 3) and rot (n, k, 3, 3), writeable C-contiguous float64."""
+        for a, shape in ((root, (n, 3)), (rot, (n, k, 3, 3))):
+            if not (type(a) is np.ndarray and a.dtype is _F64 and a.shape == shape and a.flags.c_contiguous
+                    and a.flags.writeable):
+                raise ValueError(f"out: must be writeable C-contiguous float64 arrays of shapes {(n, 3)} "
+                                 f"and {(n, k, 3, 3)}")
 
     def world_at(self, position: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
         """World transforms (m, 4, 4) of every joint at handle ``position``.

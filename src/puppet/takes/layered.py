@@ -37,6 +37,7 @@ from .writer import TakeWriter
 
 if TYPE_CHECKING:
     from ..atomic import PathLike
+    from ..engine.scratch import Scratch
     from ..engine.skeleton import Pose
     from ..layers import LayeredRig
 
@@ -70,39 +71,36 @@ class Track:
     #: a track copied from an earlier take (a pass): ``{"take": file, "devlog": its raw log or None}``
     copied_from: dict[str, Any] | None = None
 
-    def _weights(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(j, k, w): the samples around each time and the weight of k (held across gaps and footfalls)."""
-        t = self.times
-        if t.size == 0:
+    def _check_samples(self) -> None:
+        if self.times.size == 0:
             raise PuppetError(f"track {self.layer!r} has no samples")
-        j = np.clip(np.searchsorted(t, times, side="right") - 1, 0, len(t) - 1)
-        k = np.minimum(j + 1, len(t) - 1)
-        span = t[k] - t[j]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            w = np.where(span > 0, (times - t[j]) / np.where(span > 0, span, 1.0), 0.0)
-        w = np.clip(w, 0.0, 1.0)
-        for start, _end in self.gaps:
-            w = np.where((t[j] <= start) & (t[k] > start), 0.0, w)
-        for at, _mirror in self.stances:
-            # A footfall between j and k: the planted handle jumped to the other foot there.
-            w = np.where((t[j] < at) & (t[k] >= at), 0.0, w)
-        return j, k, w
 
-    def sample_at(self, times: ArrayLike) -> np.ndarray:
-        """Handles (N, 3) at ``times``: linear between samples, held across gaps, footfalls and at the ends."""
-        j, k, w = self._weights(np.asarray(times, dtype=np.float64).reshape(-1))
-        out: np.ndarray = self.handles[j] + w[:, None] * (self.handles[k] - self.handles[j])
-        return out
+    def _held(self) -> np.ndarray | None:
+        """The intervals that hold (:func:`puppet.takes.sampling.held`): across gaps and footfalls."""
+        from .sampling import held
+
+        return held(self.times, (start for start, _end in self.gaps), (at for at, _mirror in self.stances))
+
+    def sample_at(self, times: ArrayLike, out: np.ndarray | None = None) -> np.ndarray:
+        """Handles (N, 3) at ``times``: linear between samples, held across gaps, footfalls and at the ends.
+
+        ``out`` (N, 3) C-contiguous float64, if given, is filled and returned.
+        """
+        from .sampling import interpolate
+
+        self._check_samples()
+        return interpolate(self.times, self.handles, times, self._held(), out)
 
     def placements_at(self, times: ArrayLike) -> np.ndarray:
         """A walking track's placements (N, 3) at ``times`` (headings unwrapped before interpolating)."""
+        from .sampling import interpolate
+
         if self.placements is None:
             raise PuppetError(f"track {self.layer!r} does not walk (it has no placements)")
-        j, k, w = self._weights(np.asarray(times, dtype=np.float64).reshape(-1))
+        self._check_samples()
         r = self.placements.copy()
         r[:, 2] = np.unwrap(r[:, 2])
-        out: np.ndarray = r[j] + w[:, None] * (r[k] - r[j])
-        return out
+        return interpolate(self.times, r, times, self._held())
 
     def sides_at(self, times: ArrayLike) -> np.ndarray:
         """Which foot's key set drives each of ``times`` (N,): 0 the rig's own, 1 the mirrored."""
@@ -515,10 +513,13 @@ def combined_times(tracks: list[Track]) -> np.ndarray:
     return out
 
 
-def evaluate(rig: Any, tracks: list[Track], times: ArrayLike) -> Pose:
+def evaluate(rig: Any, tracks: list[Track], times: ArrayLike, out: Pose | None = None,
+             work: Scratch | None = None) -> Pose:
     """The composed poses at ``times`` (N,): each layer at its track's handle (a batch Pose).
 
     A walking layer's track gives that layer's world poses (:func:`walking_poses`).
+    ``out`` and ``work``: as :meth:`puppet.layers.LayeredRig.poses_at` takes them (the
+    tracks' handles are sampled into ``work`` too).
     """
     from ..layers import LayeredRig
 
@@ -536,10 +537,12 @@ def evaluate(rig: Any, tracks: list[Track], times: ArrayLike) -> Pose:
                           f"{', '.join(rig.names)}); add a layer named {unused[0]!r}, or keep the layer and mute "
                           "it to leave its motion out")
     at = np.asarray(times, dtype=np.float64).reshape(-1)
-    hs = np.stack([by_name[name].sample_at(at) for name in rig.names])
+    hs = np.empty((len(rig.names), len(at), 3)) if work is None else work.array("handles", (len(rig.names), len(at), 3))
+    for i, name in enumerate(rig.names):
+        by_name[name].sample_at(at, out=hs[i])
     given = {}
     for layer in rig.active():
         track = by_name[layer.name]
         if layer.walk and track.placements is not None:
             given[layer.name] = walking_poses(layer.rig, track, at)
-    return rig.poses_at(hs, given=given)
+    return rig.poses_at(hs, given=given, out=out, work=work)

@@ -102,8 +102,8 @@ def walk_feet(take: Take) -> tuple[str, str] | None:
 
 
 def evaluate(take: Take, rig: Rig | None = None, fps: float | None = None,
-             progress: Callable[[int, int], object] | None = None) -> Pose:
-    """The performed animation: :meth:`puppet.takes.Take.poses` (see there)."""
+             progress: Callable[[int, int], object] | None = None, out: Pose | None = None) -> Pose:
+    """The performed animation: :meth:`puppet.takes.Take.poses` (see there; ``out`` is filled and returned)."""
     if len(take) == 0:
         raise PuppetError(f"{take.source}: the take has no samples")
     bounds_of: Callable[[Event], int]
@@ -121,7 +121,7 @@ def evaluate(take: Take, rig: Rig | None = None, fps: float | None = None,
         walk_root, walk_rotations = _walk_poses(take, rig, feet, handles, None if fps is None else times, n)
         if progress is not None:
             progress(n, n)
-        return _placed(walk_root, walk_rotations, placements)
+        return _into(_placed(walk_root, walk_rotations, placements), out)
     segments: list[tuple[Rig, int, int]]
     if rig is not None:
         segments = [(rig, 0, n)]
@@ -139,23 +139,38 @@ def evaluate(take: Take, rig: Rig | None = None, fps: float | None = None,
             apply_event(cur, e, i, take.source)
         segments.append((cur, start, n))
 
-    root = np.empty((n, 3))
-    rotations: np.ndarray | None = None
+    m = len(segments[0][0].skeleton)
+    if out is None:
+        root, rotations = np.empty((n, 3)), np.empty((n, m, 3, 3))
+    else:
+        root, rotations = out.root, out.rotations
+        if root.shape != (n, 3) or rotations.shape != (n, m, 3, 3):
+            raise ValueError(f"out: must be a Pose of {n} poses of {m} joints")
     done = 0
     for seg_rig, a, b in segments:
         for c in range(a, b, CHUNK):
             d = min(c + CHUNK, b)
-            pose = seg_rig.poses_at(handles[c:d])
-            if rotations is None:
-                rotations = np.empty((n,) + pose.rotations.shape[1:])
-            root[c:d] = pose.root
-            rotations[c:d] = pose.rotations
+            # Written in place: rows c..d of C-contiguous arrays are C-contiguous themselves.
+            seg_rig.poses_at(handles[c:d], out=Pose(root[c:d], rotations[c:d], copy=False))
             done += d - c
             if progress is not None:
                 progress(done, n)
-    if rotations is None:  # every segment empty: n == 0 handled above, so unreachable
-        raise PuppetError(f"{take.source}: no frames to evaluate")
-    return _placed(root, rotations, placements)
+    if placements is None:
+        return Pose(root, rotations, copy=False) if out is None else out
+    return _into(_placed(root, rotations, placements), out)
+
+
+def _into(pose: Pose, out: Pose | None) -> Pose:
+    """``pose``, or ``out`` filled with it."""
+    if out is None:
+        return pose
+    if out.root.shape != pose.root.shape or out.rotations.shape != pose.rotations.shape:
+        raise ValueError(f"out: must be a Pose of {len(pose)} poses of {pose.rotations.shape[1]} joints")
+    if out.root is not pose.root:
+        out.root[...] = pose.root
+    if out.rotations is not pose.rotations:
+        out.rotations[...] = pose.rotations
+    return out
 
 
 def _walk_poses(take: Take, rig: Rig | None, feet: tuple[str, str], handles: np.ndarray, times: np.ndarray | None,

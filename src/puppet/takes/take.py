@@ -32,6 +32,7 @@ from .timeline import Timeline
 if TYPE_CHECKING:
     from ..atomic import PathLike
     from ..engine.rig import Rig
+    from ..engine.scratch import Scratch
     from ..layers import LayeredRig
 
 class Take(Timeline):
@@ -229,30 +230,18 @@ class Take(Timeline):
         turn through ±π does not spin the other way. Across a device gap the handle
         holds its last value (as it did live) instead of sliding to the next one.
         """
-        at = np.asarray(times, dtype=np.float64).reshape(-1)
+        from .sampling import held, interpolate
+
         if len(self) == 0:
             raise PuppetError(f"{self.source}: the take has no samples")
-        t = self.times
-        # j: the last sample at or before each time (clamped to the ends).
-        j = np.clip(np.searchsorted(t, at, side="right") - 1, 0, len(t) - 1)
-        k = np.minimum(j + 1, len(t) - 1)
-        span = t[k] - t[j]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            w = np.where(span > 0, (at - t[j]) / np.where(span > 0, span, 1.0), 0.0)
-        w = np.clip(w, 0.0, 1.0)
-        gaps = self.gaps()
-        if gaps:
-            hold = np.zeros(len(at), bool)
-            for start, _end in gaps:
-                # A gap between samples j and k: hold sample j's value.
-                hold |= (t[j] <= start) & (t[k] > start)
-            w = np.where(hold, 0.0, w)
-        handles = self.handles[j] + w[:, None] * (self.handles[k] - self.handles[j])
+        at = np.asarray(times, dtype=np.float64).reshape(-1)
+        hold = held(self.times, (start for start, _end in self.gaps()))  # a gap: hold the sample before it
+        handles = interpolate(self.times, self.handles, at, hold)
         placements = None
         if self.placements is not None:
             r = self.placements.copy()
             r[:, 2] = np.unwrap(r[:, 2])
-            placements = r[j] + w[:, None] * (r[k] - r[j])
+            placements = interpolate(self.times, r, at, hold)
         return handles, placements
 
     def resample(self, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -271,7 +260,8 @@ class Take(Timeline):
         return world_points(placements, handles)
 
     def poses(self, rig: Rig | LayeredRig | None = None, fps: float | None = None,
-              progress: Callable[[int, int], object] | None = None) -> Pose:
+              progress: Callable[[int, int], object] | None = None, out: Pose | None = None,
+              work: Scratch | None = None) -> Pose:
         """The performed animation, computed now from the trajectory.
 
         Parameters
@@ -285,6 +275,13 @@ class Take(Timeline):
             the recorded samples.
         progress : callable, optional
             ``progress(done, total)`` in samples.
+        out : Pose, optional
+            A batch of N (or F) poses of the rig's skeleton in writeable C-contiguous
+            float64 arrays, filled and returned (a take evaluated again after every key
+            edit then needs no new take-sized array).
+        work : puppet.engine.scratch.Scratch, optional
+            A layered take's per-layer arrays and sampled handles are kept there between
+            calls (:meth:`puppet.layers.LayeredRig.poses_at`).
 
         Returns
         -------
@@ -293,12 +290,12 @@ class Take(Timeline):
         """
         if self.tracks is not None:
             times = self.times if fps is None else self.frame_times(fps)
-            return layered.evaluate(rig if rig is not None else self._layers, self.tracks, times)
+            return layered.evaluate(rig if rig is not None else self._layers, self.tracks, times, out, work)
         from ..engine.rig import Rig
 
         if rig is not None and not isinstance(rig, Rig):
             raise PuppetError(f"{self.source}: a plain take is evaluated with a plain rig, not a layered one")
-        return poses.evaluate(self, rig, fps, progress)
+        return poses.evaluate(self, rig, fps, progress, out)
 
     def stance_sides(self, times: ArrayLike | None = None) -> np.ndarray:
         """Walking: which foot's key set drives each sample (or each of ``times``), shape (n,).

@@ -42,6 +42,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..engine.scratch import Scratch
 from ..errors import PuppetError
 from .background import Job, LatestWins, run_here
 
@@ -178,6 +179,9 @@ class TakeView:
         self._shown = (0, FULL)  # (seq, PREVIEW or FULL) of what is shown
         self._worker: LatestWins | None = None
         self._holding = False
+        # The whole take's poses are evaluated into the same arrays at every redraw (a take's
+        # are tens of megabytes: fresh ones cost as much again in page faults); one job at a time.
+        self._scratch = Scratch()
 
     # -- scheduling -----------------------------------------------------------------------
     def start(self, on_result: Callable[[], object] | None = None) -> None:
@@ -196,6 +200,7 @@ class TakeView:
         worker, self._worker = self._worker, None
         if worker is not None:
             worker.close()
+            self._scratch = Scratch()  # the next evaluations' own, whatever the thread still held
             if self.updating:
                 self._wanted = None  # its result will not come: the next update evaluates it again, at once
 
@@ -329,7 +334,7 @@ class TakeView:
         if seen == self._wanted:
             return self._collect()
         # The job's own copies: the GUI thread goes on editing the rig (and a recorder the path).
-        job = _path_job(rig.copy(), path.copy(), layer, others, self.count, self.background)
+        job = _path_job(rig.copy(), path.copy(), layer, others, self.count, self.background, self._scratch)
         return self._request(seen, job)
 
     def update_take(self, rig: LayeredRig, take: Take, holding: bool = False) -> bool:
@@ -348,7 +353,7 @@ class TakeView:
         seen = (id(rig), rig.revision, id(take), len(take), rate)
         if seen == self._wanted:
             return self._collect()
-        return self._request(seen, _take_job(rig.copy(), take, rate, self.count, self.background))
+        return self._request(seen, _take_job(rig.copy(), take, rate, self.count, self.background, self._scratch))
 
     def _show(self, raw: Pose, rig, t0: float, c0: float) -> None:
         """Keep the angles and ghosts of ``raw`` (the batch just evaluated)."""
@@ -363,7 +368,8 @@ class TakeView:
         # its angles in one pass that keeps no matrices (as puppet plot draws them), and the
         # true rotations themselves only at the ghost frames (each matrix is polished alone,
         # so they are those of the whole take's exact_rotations bit for bit).
-        self.angles = np.degrees(raw.exact_angles())
+        angles = raw.exact_angles()  # a new array: what is shown outlives the evaluation's scratch
+        self.angles = np.degrees(angles, out=angles)
         self.frames = ghost_frames(len(self.angles), self.count)
         self.ghosts = rig.skeleton.world(raw[self.frames].exact_rotations())
         self.problem = ""
@@ -415,25 +421,28 @@ def _evaluate(evaluate: Callable[[np.ndarray | None], Pose], rig, n: int, count:
 
 
 def _path_job(rig, path: np.ndarray, layer: str | None, held: dict, count: int,
-              preview: bool) -> Callable[[Job], None]:
-    """The evaluation of :meth:`TakeView.update` on its own copies (any thread)."""
+              preview: bool, scratch: Scratch) -> Callable[[Job], None]:
+    """The evaluation of :meth:`TakeView.update` on its own copies (any thread); the whole take into ``scratch``."""
     from ..layers import LayeredRig
 
     def evaluate(at: np.ndarray | None) -> Pose:
         xs = path if at is None else path[at]
+        n = len(xs)
+        out, work = (None, None) if at is not None else (scratch.pose("poses", n, len(rig.skeleton)), scratch)
         if isinstance(rig, LayeredRig):
-            n = len(xs)
             handles = {x.name: (xs if x.name == layer else np.tile(
                 np.asarray(held.get(x.name, path[0]), dtype=np.float64).reshape(1, 3), (n, 1)))
                 for x in rig.layers}
-            return rig.poses_at(handles)
-        return rig.poses_at(xs)
+            return rig.poses_at(handles, out=out, work=work)
+        return rig.poses_at(xs, out=out)
 
     return lambda job: _evaluate(evaluate, rig, len(path), count, job, preview)
 
 
-def _take_job(rig: LayeredRig, take: Take, rate: float, count: int, preview: bool) -> Callable[[Job], None]:
-    """The evaluation of :meth:`TakeView.update_take` on its own copy of the rig (any thread)."""
+def _take_job(rig: LayeredRig, take: Take, rate: float, count: int, preview: bool,
+              scratch: Scratch) -> Callable[[Job], None]:
+    """The evaluation of :meth:`TakeView.update_take` on its own copy of the rig (any thread); the whole take
+    into ``scratch``."""
     from ..takes import layered
 
     def run(job: Job) -> None:
@@ -441,8 +450,9 @@ def _take_job(rig: LayeredRig, take: Take, rate: float, count: int, preview: boo
             times = take.frame_times(rate)  # what take.poses(rig=rig, fps=rate) evaluates at
 
             def evaluate(at: np.ndarray | None) -> Pose:
-                if at is None:
-                    return take.poses(rig=rig, fps=rate)  # the exporters' own call
+                if at is None:  # the exporters' own call
+                    return take.poses(rig=rig, fps=rate, out=scratch.pose("poses", len(times), len(rig.skeleton)),
+                                      work=scratch)
                 assert take.tracks is not None
                 return layered.evaluate(rig, take.tracks, times[at])  # the same, at some of its frames
 
