@@ -548,9 +548,9 @@ class LayeredRig:
             rot = np.empty((n, m, 3, 3))
         else:
             root, rot = out.root, out.rotations
-            for a, shape in ((root, (n, 3)), (rot, (n, m, 3, 3))):
-                if not (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape
-                        and a.flags.c_contiguous and a.flags.writeable):
+            for arr, shape in ((root, (n, 3)), (rot, (n, m, 3, 3))):
+                if not (type(arr) is np.ndarray and arr.dtype == np.float64 and arr.shape == shape
+                        and arr.flags.c_contiguous and arr.flags.writeable):
                     raise ValueError(f"out: must be a Pose of {n} poses of {m} joints in writeable C-contiguous "
                                      "float64 arrays")
             root[...] = self._rest.root

@@ -207,3 +207,26 @@ def test_resampling_stays_between_neighbouring_samples(dts, seed, fps):
     lo = np.minimum(h[j], h[j + 1]) - 1e-12
     hi = np.maximum(h[j], h[j + 1]) + 1e-12
     assert np.all((frames >= lo) & (frames <= hi))
+
+
+def test_poses_fill_the_arrays_given_as_fresh_ones_would_be(tmp_path, rig, helpers):
+    from puppet import Pose
+
+    t, h = helpers.sweep(9000)  # longer than a chunk of the evaluation
+    roots = np.stack([np.linspace(0, 2, 9000), np.linspace(0, -1, 9000), np.linspace(0, 3.0, 9000)], 1)
+    path = tmp_path / "edit.take.jsonl"
+    with TakeWriter(path, rig) as w:
+        for i in range(len(t)):
+            if i == 5000:
+                w.add_event(t[i], "settings", kernel="cubic")  # a rig change: two stretches
+            w.add_sample(t[i], h[i])
+    for take in (Take.load(path), Take.from_arrays(rig, t, h, roots)):
+        for fps in (None, 47.0):
+            want = take.poses(fps=fps)
+            n, m = want.rotations.shape[:2]
+            out = Pose(np.full((n, 3), np.nan), np.full((n, m, 3, 3), np.nan), copy=False)
+            assert take.poses(fps=fps, out=out) is out
+            np.testing.assert_array_equal(out.rotations, want.rotations)
+            np.testing.assert_array_equal(out.root, want.root)
+            with pytest.raises(ValueError, match="out: must be a Pose of"):
+                take.poses(fps=fps, out=Pose(np.empty((n + 1, 3)), np.empty((n + 1, m, 3, 3)), copy=False))

@@ -60,6 +60,27 @@ def test_holding_keeps_the_curves_from_before_the_drag(wave, path):
     assert view.before is None
 
 
+def test_redraws_into_the_same_arrays_equal_fresh_views_and_leave_earlier_results_alone(wave, path):
+    view = TakeView()
+    shown = []
+    for dz in (0.0, 0.3, -0.2, 0.3):  # back to an earlier state too
+        wave.move_key(1, wave.keys[1].position + [0.0, 0.0, dz])
+        assert view.update(wave, path)
+        fresh = TakeView()
+        fresh.update(wave, path)
+        np.testing.assert_array_equal(view.angles, fresh.angles)
+        np.testing.assert_array_equal(view.ghosts, fresh.ghosts)
+        shown.append((view.angles, view.angles.copy(), view.ghosts, view.ghosts.copy()))
+    # Each redraw's results are its own arrays, unchanged by the redraws after it.
+    for angles, angles_then, ghosts, ghosts_then in shown:
+        np.testing.assert_array_equal(angles, angles_then)
+        np.testing.assert_array_equal(ghosts, ghosts_then)
+    assert not any(np.shares_memory(a[0], b[0]) for i, a in enumerate(shown) for b in shown[i + 1:])
+    assert np.abs(shown[1][0] - shown[0][0]).max() > 1.0
+    # The whole take's poses went into the same arrays each time.
+    assert view._scratch.nbytes >= len(path) * len(wave.skeleton) * 9 * 8
+
+
 def test_no_keys_or_no_path_means_nothing_to_show(path):
     from puppet import characters
     from puppet.engine.rig import Rig

@@ -118,6 +118,25 @@ def _below(sk, joints):
     return sorted(out)
 
 
+def test_layered_redraws_into_the_same_arrays_equal_the_exports_and_do_not_alias_earlier_ones(take):
+    lr = take.rig
+    view = TakeView()
+    arm = lr.layer("left arm").rig
+    start = arm.keys[1].position.copy()
+    shown = []
+    for dz in (0.0, 0.25, -0.15):
+        arm.move_key(1, start + [0.0, 0.0, dz])
+        assert view.update_take(lr, take)
+        # The exporters' own call with fresh arrays, true rotations' angles as the view draws them.
+        want = take.poses(rig=lr, fps=view.rate)
+        np.testing.assert_array_equal(view.angles, np.degrees(want.exact_angles()))
+        np.testing.assert_array_equal(view.ghosts, lr.skeleton.world(want[view.frames].exact_rotations()))
+        shown.append((view.angles, view.angles.copy()))
+    for angles, then in shown:
+        np.testing.assert_array_equal(angles, then)
+    assert np.abs(shown[1][0] - shown[0][0]).max() > 1.0
+
+
 def test_a_rig_whose_layers_the_take_lacks_says_so(take):
     lr = _layered()
     lr.add_layer("head", ["head"])

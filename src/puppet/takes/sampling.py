@@ -64,7 +64,8 @@ def interpolate(t: np.ndarray, values: np.ndarray, times: ArrayLike, hold: np.nd
 
 
 @kernel()
-def _interpolate(t, values, times, hold, out):  # pragma: no cover - compiled
+def _interpolate(t: np.ndarray, values: np.ndarray, times: np.ndarray, hold: np.ndarray,
+                 out: np.ndarray) -> None:  # pragma: no cover - compiled
     n = t.shape[0]
     holds = hold.shape[0] > 0
     j = 0
