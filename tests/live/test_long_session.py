@@ -11,7 +11,10 @@ gap), and the take must replay and export.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import errno
+import gc
 import math
 import os
 import time
@@ -38,7 +41,22 @@ DISK_FULL_AT = 2 * SAMPLES // 3
 DISK_FULL_FOR = 5000  # samples recorded while every write fails with ENOSPC
 
 
+try:
+    _malloc_trim = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+except (OSError, AttributeError):  # not glibc: RSS then includes memory the allocator keeps
+    _malloc_trim = None
+
+
 def rss_mb() -> float:
+    """Resident memory, MB, of what is live: freed memory the allocator kept is handed back first.
+
+    glibc keeps freed blocks in per-thread arenas, and in a process that has run a whole
+    test suite first (RSS near 1 GB) how much it keeps varies from run to run by more than
+    the limit below. Objects still referenced (a growing queue, a leak) stay counted.
+    """
+    gc.collect()
+    if _malloc_trim is not None:
+        _malloc_trim(0)
     with open("/proc/self/status") as f:
         for row in f:
             if row.startswith("VmRSS:"):
@@ -143,9 +161,12 @@ def test_thirty_minute_session_memory_stays_flat(long_session):
     # grow after SAMPLES // 7 is bounded: the latency log fills up to its 131,072 rows
     # (3 MB, 9 minutes at 240 Hz) and then keeps that size. Measured: +2.5 MB over the
     # 26 minutes after settling; 10 MB fails any growth of ~27 bytes per sample or more.
+    # The raw device log's queue is bounded too (puppet.session.devlogs.BACKLOG_CHUNKS): its
+    # writer thread gets few turns while this loop runs flat out, and an unbounded queue
+    # grew by up to 24 MB here in a full test run.
     settled = [mb for n, mb in rss if n >= SAMPLES // 7]
     assert len(settled) >= 3, rss
-    assert max(settled) - settled[0] < 10, rss
+    assert max(settled) - settled[0] < 10, f"RSS (lines sent, MB): {rss}"
 
 
 @pytest.mark.slow

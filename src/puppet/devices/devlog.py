@@ -33,13 +33,14 @@ sets :attr:`LogReader.truncated`; any other defect is a
 
 from __future__ import annotations
 
+import errno
 import gzip
 import json
 import math
 import os
 import threading
 import zlib
-from collections.abc import Generator, Iterator
+from collections.abc import Generator, Iterator, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import BinaryIO
@@ -170,6 +171,7 @@ class LogWriter:
         self.header = header
         self.sidecar = sidecar
         self.count = 0
+        self._sidecar_count = 0  # payload files named so far (count: records written)
         self._t0 = t0
         self._last_t = -math.inf
         self._lock = threading.Lock()
@@ -199,6 +201,32 @@ class LogWriter:
     # -- writing -------------------------------------------------------------------
     def write(self, chunk: Chunk) -> None:
         """Append one chunk (its ``t`` becomes seconds since the first chunk / ``t0``)."""
+        self.write_many((chunk,))
+
+    def write_many(self, chunks: Sequence[Chunk]) -> None:
+        """Append chunks in order: as :meth:`write` of each, in one write (and one flush) to the file.
+
+        A writer thread that has fallen behind catches up with one system call, not one
+        per chunk: each of those would give the interpreter's lock away and wait for it.
+        """
+        if not chunks:
+            return
+        data = b"".join([self._record(chunk) for chunk in chunks])
+        with self._lock:
+            if self._closed:
+                raise ValueError(f"{self.path}: log is closed")
+            if self._error is not None:
+                raise OSError(self._error.errno, f"{self.path}: cannot write the device log: "
+                              f"{self._error.strerror or self._error}")
+            self._stream.write(data)
+            self._dirty = True
+            self.count += len(chunks)
+            if not self._gzip:
+                # A plain file flushes every write: a line is tiny and a crash must lose nothing.
+                self._flush_locked()
+
+    def _record(self, chunk: Chunk) -> bytes:
+        # One record line, its payload inline or (sidecar) in a file of its own.
         if self._t0 is None:
             self._t0 = chunk.t
         t = max(chunk.t - self._t0, 0.0)
@@ -207,7 +235,8 @@ class LogWriter:
         self._last_t = t
         record: dict = {"t": round(t, 6)}
         if self.sidecar:
-            name = f"{self.count:06d}.bin"
+            name = f"{self._sidecar_count:06d}.bin"
+            self._sidecar_count += 1
             folder = sidecar_dir(self.path)
             tmp = folder / (name + ".tmp")
             tmp.write_bytes(chunk.data)
@@ -217,19 +246,7 @@ class LogWriter:
             record["data"] = chunk.data.hex()
         if chunk.meta:
             record["meta"] = chunk.meta
-        line = json.dumps(record, separators=(", ", ": "))
-        with self._lock:
-            if self._closed:
-                raise ValueError(f"{self.path}: log is closed")
-            if self._error is not None:
-                raise OSError(self._error.errno, f"{self.path}: cannot write the device log: "
-                              f"{self._error.strerror or self._error}")
-            self._stream.write(line.encode() + b"\n")
-            self._dirty = True
-            self.count += 1
-            if not self._gzip:
-                # A plain file flushes every record: a line is tiny and a crash must lose nothing.
-                self._flush_locked()
+        return json.dumps(record, separators=(", ", ": ")).encode() + b"\n"
 
     def __call__(self, chunk: Chunk) -> None:
         """So a writer can be passed straight to ``Device.add_listener``."""
@@ -271,7 +288,13 @@ class LogWriter:
                 if self._gzip:
                     self._stream.close()
                 self._raw.flush()
-                os.fsync(self._raw.fileno())
+                try:
+                    os.fsync(self._raw.fileno())
+                except OSError as err:
+                    # A pipe or a character device (a log read live by another program) has
+                    # nothing to sync: EINVAL. Everything was written; any other error counts.
+                    if err.errno != errno.EINVAL:
+                        raise
             finally:
                 self._raw.close()
         self._stop.set()

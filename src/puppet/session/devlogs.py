@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import errno
 import os
-import queue
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -30,42 +29,91 @@ from typing import Any
 TAKE_START = "take_start"
 
 
+#: Chunks a device log's thread may have queued before a new one waits for it: 17 s of a
+#: 240 Hz tracker, a few hundred kilobytes. Only a stalled disk or a device faster than
+#: the disk (a replay at ``--speed 0``) ever fills it.
+BACKLOG_CHUNKS = 4096
+#: Bytes of payload queued before a new chunk waits (a depth camera's frames are large).
+BACKLOG_BYTES = 64 * 1024 * 1024
+
+
 class BackgroundLog:
     """Hands raw chunks to a :class:`~puppet.devices.devlog.LogWriter` on its own thread.
 
     Writing a record is a system call per chunk, and on a journalling file system a
     ``write`` can stall for milliseconds while another file is ``fsync``-ed (the
     take's flush). Queueing costs about a microsecond, so the sample path never
-    waits for the disk; the thread writes each chunk as soon as it is queued (a plain
-    log hands every record to the operating system at once), so a crash or ``kill -9``
-    loses at most the chunks of the last moment.
+    waits for the disk; the thread writes what is queued as soon as it is queued (a
+    plain log hands every write to the operating system at once), so a crash or
+    ``kill -9`` loses at most the chunks of the last moment.
+
+    The thread writes everything queued in one call
+    (:meth:`~puppet.devices.devlog.LogWriter.write_many`): when other threads keep the
+    interpreter busy, it gets its turns seldom, and a chunk per turn would fall behind
+    for good. The queue is bounded (:data:`BACKLOG_CHUNKS`, :data:`BACKLOG_BYTES`):
+    a chunk that would go past it waits until the thread has written the backlog, so
+    memory stays flat and nothing is dropped, whatever the scheduling. At a device's
+    own rate that never happens unless the disk stalls for seconds.
     """
 
-    def __init__(self, writer):
+    def __init__(self, writer, max_chunks: int = BACKLOG_CHUNKS, max_bytes: int = BACKLOG_BYTES):
         self.writer = writer
         self.error: Exception | None = None
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.max_chunks = max_chunks
+        self.max_bytes = max_bytes
+        self._queued: list = []
+        self._bytes = 0
+        self._closing = False
+        self._done = False  # the thread has ended (closed, or failed beyond an OS error)
+        self._ready = threading.Condition(threading.Lock())
         self._thread = threading.Thread(target=self._run, name=f"devlog {writer.path.name}", daemon=True)
         self._thread.start()
 
     def write(self, chunk) -> None:
-        self._queue.put(chunk)
+        """Queue ``chunk`` for the log (waits only while the backlog is full)."""
+        with self._ready:
+            while ((len(self._queued) >= self.max_chunks or self._bytes >= self.max_bytes)
+                   and not self._done):
+                self._ready.wait()
+            if self._done:
+                return
+            self._queued.append(chunk)
+            self._bytes += len(chunk.data)
+            if len(self._queued) == 1:
+                self._ready.notify_all()  # the thread waits for a first chunk
+
+    @property
+    def backlog(self) -> int:
+        """Chunks queued and not yet handed to the writer."""
+        return len(self._queued)
 
     def _run(self) -> None:
-        while True:
-            chunk = self._queue.get()
-            if chunk is None:
-                return
-            if self.error is not None:
-                continue
-            try:
-                self.writer.write(chunk)
-            except (OSError, ValueError) as err:
-                self.error = err
+        try:
+            while True:
+                with self._ready:
+                    while not self._queued and not self._closing:
+                        self._ready.wait()
+                    batch, self._queued, self._bytes = self._queued, [], 0
+                    closing = self._closing
+                    self._ready.notify_all()  # a writer waiting on a full backlog
+                if batch and self.error is None:
+                    try:
+                        self.writer.write_many(batch)
+                    except (OSError, ValueError) as err:
+                        self.error = err
+                if closing:
+                    return
+        finally:  # never leave a chunk waiting on a thread that is gone
+            with self._ready:
+                self._done = True
+                self._queued, self._bytes = [], 0
+                self._ready.notify_all()
 
     def close(self) -> None:
         """Write what is queued, then close the log (raises the first write error, if any)."""
-        self._queue.put(None)
+        with self._ready:
+            self._closing = True
+            self._ready.notify_all()
         self._thread.join()
         self.writer.close()
         if self.error is not None:
