@@ -421,14 +421,16 @@ def _evaluate(evaluate: Callable[[np.ndarray | None], Pose], rig, n: int, count:
 
 
 def _path_job(rig, path: np.ndarray, layer: str | None, held: dict, count: int,
-              preview: bool, scratch: Scratch) -> Callable[[Job], None]:
-    """The evaluation of :meth:`TakeView.update` on its own copies (any thread); the whole take into ``scratch``."""
+              preview: bool, scratch: Scratch | None = None) -> Callable[[Job], None]:
+    """The evaluation of :meth:`TakeView.update` on its own copies (any thread); the whole take into ``scratch``
+    (None: new arrays)."""
     from ..layers import LayeredRig
 
     def evaluate(at: np.ndarray | None) -> Pose:
         xs = path if at is None else path[at]
         n = len(xs)
-        out, work = (None, None) if at is not None else (scratch.pose("poses", n, len(rig.skeleton)), scratch)
+        out, work = (None, None) if at is not None or scratch is None else \
+            (scratch.pose("poses", n, len(rig.skeleton)), scratch)
         if isinstance(rig, LayeredRig):
             handles = {x.name: (xs if x.name == layer else np.tile(
                 np.asarray(held.get(x.name, path[0]), dtype=np.float64).reshape(1, 3), (n, 1)))
@@ -440,9 +442,9 @@ def _path_job(rig, path: np.ndarray, layer: str | None, held: dict, count: int,
 
 
 def _take_job(rig: LayeredRig, take: Take, rate: float, count: int, preview: bool,
-              scratch: Scratch) -> Callable[[Job], None]:
+              scratch: Scratch | None = None) -> Callable[[Job], None]:
     """The evaluation of :meth:`TakeView.update_take` on its own copy of the rig (any thread); the whole take
-    into ``scratch``."""
+    into ``scratch`` (None: new arrays)."""
     from ..takes import layered
 
     def run(job: Job) -> None:
@@ -451,8 +453,8 @@ def _take_job(rig: LayeredRig, take: Take, rate: float, count: int, preview: boo
 
             def evaluate(at: np.ndarray | None) -> Pose:
                 if at is None:  # the exporters' own call
-                    return take.poses(rig=rig, fps=rate, out=scratch.pose("poses", len(times), len(rig.skeleton)),
-                                      work=scratch)
+                    out = None if scratch is None else scratch.pose("poses", len(times), len(rig.skeleton))
+                    return take.poses(rig=rig, fps=rate, out=out, work=scratch)
                 assert take.tracks is not None
                 return layered.evaluate(rig, take.tracks, times[at])  # the same, at some of its frames
 
