@@ -1,9 +1,16 @@
-"""Compiled per-frame maths of the senders: bone-local transforms and quaternions.
+"""Compiled per-frame work of the senders: exact pose, bone-local transforms, quaternions, datagram words.
 
 A frame is sent on the sample path (arrival → datagram within 1 ms at 240 Hz), where
-NumPy's per-call overhead on (17, 3, 3) arrays costs more than the arithmetic, so
-this is one numba loop per frame. :func:`puppet.engine.rotation.to_quaternion` is the
-reference the tests compare with (same Shepperd branch choice, ``w ≥ 0``).
+NumPy's per-call overhead on (17, 3, 3) arrays costs more than the arithmetic, and
+every call from Python into a kernel costs a few thousand instructions of argument
+checks (and drops the GIL, where another thread may take it): so a frame is a few
+compiled calls — the exact pose and its forward kinematics in one, each target's
+values and its datagram's float words in one more. :func:`puppet.engine.rotation.to_quaternion`
+is the reference the tests compare quaternions with (same Shepperd branch choice, ``w ≥ 0``).
+
+OSC floats are big-endian float32 words (:mod:`puppet.stream.oscpack`); :func:`put_be32`
+rounds float64 to float32 as NumPy's ``astype(">f4")`` does (IEEE round to nearest, the
+one conversion instruction) and swaps the bytes.
 """
 
 from __future__ import annotations
@@ -12,9 +19,27 @@ import math
 
 import numpy as np
 
+from ..engine import _kernels
 from ..engine.jit import kernel
 
 _jit = kernel()  # the one JIT policy (puppet.engine.jit)
+
+
+@_jit
+def exact_world_into(root, rotations, parents, offsets, world, want_world):
+    """A pose made exact in place, and its world transforms: one compiled call per frame.
+
+    root (3,) and rotations (m, 3, 3) the pose, C-contiguous; ``rotations`` becomes
+    :meth:`puppet.Pose.exact_rotations`'s, bit for bit (its kernel, with each joint's
+    matrix a lane of its own: every matrix is polished alone, so the split does not
+    change a bit, and the m joints of one pose fill the lanes). With ``want_world``,
+    world (m, 4, 4) gets the forward kinematics of the exact pose
+    (:meth:`puppet.engine.skeleton.Skeleton.world`'s kernel); parents (m,), offsets (m, 3).
+    """
+    m = rotations.shape[0]
+    _kernels._polish_range(rotations.reshape(m * 9), 1, 0, m, np.empty(0), True)
+    if want_world:
+        _kernels._fk_into(root, rotations, parents, offsets, world)
 
 
 @_jit
@@ -94,7 +119,40 @@ def bones_into(world, joints, parents, rest, out):
 
 
 @_jit
-def joints_into(rotations, out, o):
-    """Quaternions ``w x y z`` of rotations (m, 3, 3) into columns ``o:o+4`` of out (m, ≥ o+4)."""
-    for j in range(rotations.shape[0]):
-        _quaternion_into(rotations[j], out[j], o)
+def joint_values_into(root, rotations, offsets, world, local, out):
+    """puppet's OSC joint values: out (m, 7) per joint ``px py pz qw qx qy qz``.
+
+    ``local``: the root's world position then each joint's offset, and the local
+    rotations (m, 3, 3); else each joint's world transform from world (m, 4, 4).
+    """
+    m = rotations.shape[0]
+    for j in range(m):
+        if local:
+            for a in range(3):
+                out[j, a] = root[a] if j == 0 else offsets[j, a]
+            _quaternion_into(rotations[j], out[j], 3)
+        else:
+            for a in range(3):
+                out[j, a] = world[j, a, 3]
+            _quaternion_into(world[j, :3, :3], out[j], 3)
+
+
+@_jit
+def put_be32(values, slots, words):
+    """``words[slots[i]]`` = ``values[i]`` as a big-endian float32 (words: the datagram as uint32)."""
+    single = np.empty(1, dtype=np.float32)
+    bits = single.view(np.uint32)
+    for i in range(values.shape[0]):
+        single[0] = values[i]
+        b = bits[0]
+        words[slots[i]] = ((b & 0xFF) << 24) | ((b & 0xFF00) << 8) | ((b >> 8) & 0xFF00) | (b >> 24)
+
+
+@_jit
+def vmc_frame_into(world, joints, parents, rest, t, values, slots, words):
+    """One VMC frame's floats: values (1 + 7k,) = the stream time ``t``, then :func:`bones_into`'s
+    (k, 7), written also into the datagram's words (:func:`put_be32`)."""
+    k = joints.shape[0]
+    values[0] = t
+    bones_into(world, joints, parents, rest, values[1:].reshape((k, 7)))
+    put_be32(values, slots, words)

@@ -32,6 +32,7 @@ import numpy as np
 from . import _frames, oscpack
 
 JOINT_SPACES = ("local", "world")
+_NO_WORLD = np.zeros((0, 4, 4))  # local joints read no world transforms
 
 
 class OscEncoder:
@@ -54,43 +55,68 @@ class OscEncoder:
         self._values = np.empty((len(skeleton), 7))
         self._keys: list[oscpack.Template] = []  # /puppet/key i, one per key index (grown as keys come)
         self._layers: dict[str, oscpack.Template] = {}  # /puppet/layer/handle s name, one per layer name
+        # The bundle laid out for the last frame's layer names and key count (laid out again when they change),
+        # and the view of its values the joints fill.
+        self._shape: tuple[tuple[str, ...] | None, int] | None = None
+        self._layout: oscpack.Layout | None = None
+        self._joint_slots = self._values
 
-    def joint_values(self, pose) -> np.ndarray:
-        """(m, 7) per joint ``px py pz qw qx qy qz`` (local or world, puppet's frame)."""
-        v = self._values
-        if self.joints == "world":
-            world = self.skeleton.world(pose)
-            v[:, :3] = world[:, :3, 3]
-            _frames.joints_into(np.ascontiguousarray(world[:, :3, :3]), v, 3)
-        else:
-            v[:, :3] = self.skeleton.offsets
-            v[0, :3] = pose.root
-            _frames.joints_into(np.ascontiguousarray(pose.rotations, dtype=np.float64), v, 3)
-        return v
+    def joint_values(self, pose, world=None, out=None) -> np.ndarray:
+        """(m, 7) per joint ``px py pz qw qx qy qz`` (local or world, puppet's frame).
 
-    def frame(self, handle, pose, weights=None, layers=None) -> bytes:
+        ``world``: the pose's world transforms (m, 4, 4) if already computed (world joints
+        only). Into ``out`` (m, 7), by default the encoder's own array, overwritten by the next frame.
+        """
+        out = self._values if out is None else out
+        sk = self.skeleton
+        local = self.joints == "local"
+        if world is None:
+            world = _NO_WORLD if local else sk.world(pose)
+        rot = pose.rotations
+        if rot.dtype != np.float64 or not rot.flags.c_contiguous:
+            rot = np.ascontiguousarray(rot, dtype=np.float64)
+        _frames.joint_values_into(np.asarray(pose.root, dtype=np.float64), rot, sk.offsets, world, local, out)
+        return out
+
+    def _layout_for(self, names, n_weights: int) -> oscpack.Layout:
+        """The bundle for a frame with these layer names (or None) and ``n_weights`` key weights."""
+        shape = (None if names is None else tuple(str(name) for name in names), n_weights)
+        if shape == self._shape and self._layout is not None:
+            return self._layout
+        parts = [self._handle]
+        for name in shape[0] or ():
+            tpl = self._layers.get(name)
+            if tpl is None:
+                tpl = self._layers[name] = oscpack.Template("/puppet/layer/handle", (name,), 3)
+            parts.append(tpl)
+        parts += self._joints
+        keys = self._keys
+        while len(keys) < n_weights:
+            keys.append(oscpack.Template("/puppet/key", (len(keys),), 1))
+        parts += keys[:n_weights]
+        layout = oscpack.Layout(parts)
+        first = 3 + 3 * len(shape[0] or ())
+        self._joint_slots = layout.values[first:first + self._values.size].reshape(self._values.shape)
+        self._shape, self._layout = shape, layout
+        return layout
+
+    def frame(self, handle, pose, weights=None, layers=None, world=None) -> bytes:
         """The bundle of one frame; ``weights`` (n,) the keys' weights, or None to send none.
 
         ``layers``: a layered rig's ``(names, handles (L, 3))``, every layer's handle, or None.
+        ``world``: the pose's world transforms (m, 4, 4) if already computed.
         """
-        elements = [self._handle.element(oscpack.floats_be(handle).tobytes())]
-        if layers is not None:
-            names, handles = layers
-            rows = oscpack.floats_be(np.asarray(handles, dtype=np.float64).reshape(len(names), 3))
-            for name, row in zip(names, rows):
-                tpl = self._layers.get(name)
-                if tpl is None:
-                    tpl = self._layers[name] = oscpack.Template("/puppet/layer/handle", (str(name),), 3)
-                elements.append(tpl.element(row.tobytes()))
-        values = oscpack.floats_be(self.joint_values(pose))
-        elements += [tpl.element(row.tobytes()) for tpl, row in zip(self._joints, values)]
-        if weights is not None:
-            keys = self._keys
-            while len(keys) < len(weights):
-                keys.append(oscpack.Template("/puppet/key", (len(keys),), 1))
-            w = oscpack.floats_be(weights)
-            elements += [keys[i].element(w[i:i + 1].tobytes()) for i in range(len(w))]  # (a slice keeps ">f4")
-        return oscpack.bundle_sized(elements)
+        names, handles = layers if layers is not None else (None, None)
+        n_weights = 0 if weights is None else len(weights)
+        layout = self._layout_for(names, n_weights)
+        v = layout.values
+        v[:3] = handle
+        if names is not None:
+            v[3:3 + 3 * len(names)] = np.asarray(handles, dtype=np.float64).reshape(-1)
+        self.joint_values(pose, world, self._joint_slots)
+        if n_weights:
+            v[v.size - n_weights:] = weights
+        return layout.datagram()
 
     @staticmethod
     def event(name: str, *args) -> bytes:

@@ -6,8 +6,13 @@ to python-osc: python-osc's builders parse every message back after building it
 parses its contents again), which costs 0.8 ms for one VMC frame of 19 messages on
 the development machine — most of the 1 ms budget from sample arrival to datagram.
 A :class:`Template` lays out a message's address, type tags and fixed leading
-arguments once, so a frame only packs its floats (about 20 µs per VMC frame).
-python-osc's parser reads every packet puppet sends (the tests check it).
+arguments once, and a :class:`Layout` a whole bundle of them: the datagram is built
+once with its float arguments zeroed, and a frame writes its floats into their
+places in one NumPy assignment (float64 → big-endian float32) and copies the bytes
+out — a handful of Python objects per frame instead of two per message (3 µs per
+VMC frame of 19 messages, against 30–50 µs joining per-message ``bytes``).
+python-osc's parser reads every packet puppet sends, and the datagrams are byte for
+byte those python-osc's own builders make of the same values (the tests check both).
 
 Encoding (OSC 1.0): strings are ASCII with a NUL, padded with NULs to a multiple of
 4 bytes; ``i`` is a big-endian int32, ``f`` a big-endian IEEE float32; a message is
@@ -18,10 +23,11 @@ each preceded by its size as an int32.
 
 from __future__ import annotations
 
-import math
 import struct
 
 import numpy as np
+
+from . import _frames
 
 #: OSC time tag meaning "immediately".
 IMMEDIATELY = 1
@@ -111,11 +117,62 @@ class Template:
         return self.prefix + floats
 
 
-def floats_be(values) -> np.ndarray:
-    """``values`` as big-endian float32 (what OSC ``f`` arguments are), same shape."""
-    return np.asarray(values, dtype=">f4")
+class Layout:
+    """An OSC bundle whose messages are fixed but for their float arguments, laid out once.
 
+    Parameters
+    ----------
+    parts : sequence of Template or bytes
+        The bundle's elements in order: a :class:`Template` takes its ``n`` floats
+        from :attr:`values`; ``bytes`` are a finished element (:func:`sized`,
+        :meth:`Template.element`) sent as it is.
+    timetag : int
+        The bundle's NTP time tag (default :data:`IMMEDIATELY`).
 
-def finite(values) -> bool:
-    """True when every value is a finite number (receivers choke on NaN poses)."""
-    return all(math.isfinite(v) for v in np.ravel(values))
+    Attributes
+    ----------
+    values : ndarray, shape (n,), float64
+        Every float argument of the bundle, in message order (each template's ``n``
+        in turn). Write a frame's values here (views of it are fine), then call
+        :meth:`datagram`.
+    words, slots : ndarray
+        The datagram as uint32 words, and the word of each value (n,): a kernel that
+        writes the words itself (:func:`puppet.stream._frames.put_be32`) then calls
+        :meth:`written`.
+    size : int
+        The datagram's length in bytes.
+
+    Every OSC element is a multiple of 4 bytes long, so each float argument is one
+    aligned big-endian float32 word of the datagram; :meth:`datagram` writes them all
+    in one compiled loop (float64 → float32 rounded as ``np.asarray(v, ">f4")``).
+    """
+
+    __slots__ = ("values", "size", "words", "slots", "_buf")
+
+    def __init__(self, parts, timetag: int = IMMEDIATELY) -> None:
+        chunks = [_BUNDLE, struct.pack(">Q", timetag)]
+        offset = len(_BUNDLE) + 8
+        slots: list[int] = []
+        for part in parts:
+            if isinstance(part, Template):
+                raw = part.element(bytes(4 * part.n))
+                first = (offset + len(raw)) // 4 - part.n
+                slots.extend(range(first, first + part.n))
+            else:
+                raw = bytes(part)
+            chunks.append(raw)
+            offset += len(raw)
+        self._buf = np.frombuffer(b"".join(chunks), dtype=np.uint8).copy()  # NumPy's own memory: aligned, writable
+        self.words = self._buf.view(np.uint32)
+        self.slots = np.array(slots, dtype=np.intp)
+        self.values = np.zeros(len(slots))
+        self.size = int(self._buf.size)
+
+    def datagram(self) -> bytes:
+        """The bundle with :attr:`values` in place, as ``bytes`` (a copy: the layout is reused)."""
+        _frames.put_be32(self.values, self.slots, self.words)
+        return self._buf.tobytes()
+
+    def written(self) -> bytes:
+        """The bundle as it is, its words already written by a kernel (:func:`puppet.stream._frames.put_be32`)."""
+        return self._buf.tobytes()

@@ -15,7 +15,9 @@ import time
 
 import numpy as np
 
+from ..engine.skeleton import Pose
 from ..errors import PuppetError
+from . import _frames
 from .osc import OscEncoder
 from .targets import Target
 from .vmc import VmcEncoder
@@ -123,17 +125,35 @@ class Stream:
         self._due = t + self.period if due is None or behind else due + self.period
         return True
 
-    def frame(self, t: float, handle, pose, weights=None, layers=None) -> bool:
-        """Send one frame (if due); True when a datagram went out. ``layers``: see :meth:`StreamOutput.frame`."""
+    @property
+    def wants_world(self) -> bool:
+        """Whether the encoder needs the pose's world transforms (VMC; OSC with world joints)."""
+        return self.target.scheme == "vmc" or self.target.joints == "world"
+
+    def frame(self, t: float, handle, pose, weights=None, layers=None, world=None) -> bool:
+        """Send one frame (if due); True when a datagram went out.
+
+        ``layers``: see :meth:`StreamOutput.frame`; ``world``: the pose's world transforms
+        (m, 4, 4) if already computed (one FK per frame serves every target).
+        """
+        if not self.offer(t):
+            return False
+        return self.send(t, handle, pose, weights, layers, world)
+
+    def offer(self, t: float) -> bool:
+        """A frame at time ``t`` s is offered: whether it is due (the first frame starts the stream clock)."""
         if self._t0 is None:
             self._t0 = t
-        if not self.due(t):
-            return False
+        return self.due(t)
+
+    def send(self, t: float, handle, pose, weights=None, layers=None, world=None) -> bool:
+        """Encode and send a frame that is due (see :meth:`frame`); True when its datagram went out."""
         encoder = self.encoder
+        assert self._t0 is not None, "offer() starts the stream clock"
         if isinstance(encoder, VmcEncoder):
-            datagram = encoder.frame(pose, t - self._t0)
+            datagram = encoder.frame(pose, t - self._t0, world)
         else:
-            datagram = encoder.frame(handle, pose, weights, layers)
+            datagram = encoder.frame(handle, pose, weights, layers, world)
         return self.sender.send(datagram)
 
     def event(self, name: str, *args) -> None:
@@ -194,7 +214,11 @@ class StreamOutput:
         self.failures = 0
         self.last_failure: str | None = None
         self.sent_times: list[float] | None = [] if keep_times else None
-        self._want_weights = weights is not None and any(s.wants_weights for s in self.streams)
+        self.skeleton = skeleton
+        m = len(skeleton)
+        # The frame's exact pose and its world transforms, in buffers reused frame after frame.
+        self._pose = Pose(np.zeros(3), np.zeros((m, 3, 3)), copy=False)
+        self._world = np.zeros((m, 4, 4))
 
     @staticmethod
     def check(targets, skeleton) -> None:
@@ -225,16 +249,34 @@ class StreamOutput:
         if not self.enabled:
             return
         try:
-            # The pose every display and export shows: true rotations (quaternions can only hold those).
-            pose = pose.exact_rotations()
-            weights = self.weights(handle) if self._want_weights else None
-            for stream in self.streams:
-                stream.frame(t, handle, pose, weights, layers)
+            due = [stream for stream in self.streams if stream.offer(t)]
+            if due:
+                pose, world = self._exact(pose, any(s.wants_world for s in due))
+                want_weights = self.weights is not None and any(s.wants_weights for s in due)
+                weights = self.weights(handle) if want_weights else None
+                for stream in due:
+                    stream.send(t, handle, pose, weights, layers, world)
         except Exception as err:  # noqa: BLE001 - the live loop and the take must never stop for an output
             self.failures += 1
             self.last_failure = f"{type(err).__name__}: {err}"
         if self.sent_times is not None:
             self.sent_times.append(time.perf_counter())
+
+    def _exact(self, pose, want_world: bool):
+        """The pose every display and export shows (true rotations: quaternions can only hold
+        those) and, if wanted, its world transforms (else None), in one compiled call. One FK
+        serves every target. Both are this output's buffers, overwritten by the next frame.
+        """
+        exact = self._pose
+        rotations = pose.rotations
+        if rotations.shape != exact.rotations.shape:
+            raise ValueError(f"pose: rotations of shape {rotations.shape}, the character has "
+                             f"{exact.rotations.shape[0]} joints")
+        exact.root[:] = pose.root
+        exact.rotations[:] = rotations
+        sk = self.skeleton
+        _frames.exact_world_into(exact.root, exact.rotations, sk.parents, sk.offsets, self._world, want_world)
+        return exact, (self._world if want_world else None)
 
     def event(self, name: str, *args) -> None:
         """An event for puppet's OSC namespace (``/puppet/event``); never raises."""

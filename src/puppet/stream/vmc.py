@@ -65,29 +65,39 @@ class VmcEncoder:
     def __init__(self, skeleton) -> None:
         self.skeleton = skeleton
         self.map = HumanoidMap(skeleton)
-        self._ok = oscpack.Template("/VMC/Ext/OK", (1,)).element(b"")
-        self._time = oscpack.Template("/VMC/Ext/T", (), 1)
-        self._root = oscpack.Template("/VMC/Ext/Root/Pos", ("root",), 7).element(
+        ok = oscpack.Template("/VMC/Ext/OK", (1,)).element(b"")
+        root = oscpack.Template("/VMC/Ext/Root/Pos", ("root",), 7).element(
             struct.pack(">7f", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0))
-        self._bones = [oscpack.Template("/VMC/Ext/Bone/Pos", (name,), 7) for name in self.map.bones]
-        self._values = np.empty((len(self.map), 7))
+        stamp = oscpack.Template("/VMC/Ext/T", (), 1)
+        bones = [oscpack.Template("/VMC/Ext/Bone/Pos", (name,), 7) for name in self.map.bones]
+        # One frame's datagram, laid out once: its floats are the time, then 7 per bone.
+        self._layout = oscpack.Layout([ok, stamp, root, *bones])
+        self._values = self._layout.values[1:].reshape(len(self.map), 7)  # a view: the kernel writes in place
 
     @property
     def bones(self) -> tuple[str, ...]:
         """The ``HumanBodyBones`` names sent, in order."""
         return self.map.bones
 
-    def bone_values(self, pose) -> np.ndarray:
+    def bone_values(self, pose, world=None) -> np.ndarray:
         """(k, 7) per bone ``p.x p.y p.z q.x q.y q.z q.w`` in Unity's frame (what goes on the wire).
 
         The same numbers as ``to_unity(*HumanoidMap.local(world))``, in one compiled loop.
+        ``world``: the pose's world transforms (m, 4, 4) if already computed. The array
+        returned is the encoder's own, overwritten by the next frame.
         """
         m = self.map
-        _frames.bones_into(self.skeleton.world(pose), m.joints, m.parents, m.rest, self._values)
+        if world is None:
+            world = self.skeleton.world(pose)
+        _frames.bones_into(world, m.joints, m.parents, m.rest, self._values)
         return self._values
 
-    def frame(self, pose, t: float) -> bytes:
-        values = oscpack.floats_be(self.bone_values(pose))
-        elements = [self._ok, self._time.element(struct.pack(">f", t)), self._root]
-        elements += [tpl.element(row.tobytes()) for tpl, row in zip(self._bones, values)]
-        return oscpack.bundle_sized(elements)
+    def frame(self, pose, t: float, world=None) -> bytes:
+        """The datagram of ``pose`` at stream time ``t`` s (``world``: its world transforms, if known)."""
+        m = self.map
+        if world is None:
+            world = self.skeleton.world(pose)
+        layout = self._layout
+        _frames.vmc_frame_into(world, m.joints, m.parents, m.rest, float(t), layout.values, layout.slots,
+                               layout.words)
+        return layout.written()
