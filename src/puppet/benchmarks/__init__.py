@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import importlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -40,6 +40,32 @@ def median_time(fn: Callable[[], object], repeat: int = 25, number: int | None =
             fn()
         samples.append((time.perf_counter() - t0) / number)
     return float(np.median(samples))
+
+
+def median_times_in_turns(fns: Sequence[Callable[[], object]], rounds: int = 25,
+                          budget: float = 1.5) -> list[float]:
+    """Median seconds per call of each of ``fns``, their samples taken in turns.
+
+    Round after round, each function is timed for about ``budget / rounds / len(fns)``
+    seconds. A machine that switches between fast and slow states for seconds at a time
+    then slows every function's samples alike, so a ratio of these medians compares the
+    functions, not the moments each happened to be measured in.
+    """
+    numbers = []
+    for fn in fns:
+        fn()  # warm (JIT, caches)
+        t0 = time.perf_counter()
+        fn()
+        one = max(time.perf_counter() - t0, 1e-7)
+        numbers.append(max(1, int(budget / rounds / len(fns) / one)))
+    samples: list[list[float]] = [[] for _ in fns]
+    for _ in range(rounds):
+        for fn, number, out in zip(fns, numbers, samples):
+            t0 = time.perf_counter()
+            for _ in range(number):
+                fn()
+            out.append((time.perf_counter() - t0) / number)
+    return [float(np.median(s)) for s in samples]
 
 
 def run_sections(names=None, quick: bool = False, progress=None, cold: bool = False) -> list[dict]:

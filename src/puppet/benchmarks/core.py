@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from ..engine import _kernels
-from . import median_time
+from . import median_time, median_times_in_turns
 
 
 def one_thread(fn):
@@ -197,9 +197,9 @@ def run(quick: bool = False, cold: bool = False) -> dict:
     # Honesty check: SciPy's nearest rotations equal ours with "polar".
     xs = np.random.default_rng(5).uniform(-0.6, 0.6, (20, 3)) + (0, 1.2, 0.4)
     diff = max(np.abs(scipy.world_at(p) - polar.world_at(p)).max() for p in xs)
-    ours = median_time(lambda: rig.world_at(x), budget=0.6)
-    ours_polar = median_time(lambda: polar.world_at(x), budget=0.4)
-    theirs = median_time(lambda: scipy.world_at(x), repeat=15, budget=0.6)
+    # In turns: the ratio compares the pipelines, not the machine's state at two moments.
+    ours, ours_polar, theirs = median_times_in_turns(
+        [lambda: rig.world_at(x), lambda: polar.world_at(x), lambda: scipy.world_at(x)], rounds=25, budget=1.6)
     rows += [
         ["reference workload: m=30 joints, n=20 keys, handle → world transforms", "", ""],
         ["  puppet, paper orthonormalization", f"{ours * 1e6:.2f} µs", "Rig.world_at, median"],
