@@ -134,7 +134,7 @@ def layered_wave(sources=("station=1", "station=2")):
     return lr
 
 
-def run_until(session, until, max_time=10.0) -> None:
+def run_until(session, until, max_time=60.0) -> None:
     """Step a layered ``session`` until ``until()`` is true or ``max_time`` seconds have passed."""
     deadline = time.monotonic() + max_time
     while not until() and time.monotonic() < deadline:

@@ -38,7 +38,7 @@ def test_a_first_pass_records_every_layer_and_writes_as_it_goes(sims, tmp_path):
     session = LayeredSession([device], lr, TRACKER_CONFIG)
     try:
         session.start_pass(path=path)  # no playback: every layer is recorded
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 60  # a guard against hanging: 120 samples come in 1 s unloaded
         while session.samples < 120 and time.monotonic() < deadline:
             session.step(0.01)
         time.sleep(0.3)  # the writer's thread flushes at least every 0.1 s

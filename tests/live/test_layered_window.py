@@ -67,7 +67,9 @@ def click(win, label):
     win.frame(1 / 60)
 
 
-def _frames(window, until, max_time=10.0):
+def _frames(window, until, max_time=60.0):
+    # A guard against hanging, not a timing check: simulators run at their devices' rates,
+    # and a loaded machine may take many seconds to deliver the samples asked for.
     deadline = time.monotonic() + max_time
     while not until() and time.monotonic() < deadline:
         window.frame(1 / 60)
@@ -381,7 +383,7 @@ def test_the_window_shows_the_walking_layer_walk_while_a_tracker_waves_the_arm(s
     win = windows(open_window(session, size=SIZE, samples=0, visible=False), session)
     ed = win.editor
     root0 = ed.pose.root.copy()
-    _frames(win, lambda: session.ended[0], max_time=40.0)  # the steering path walked to its end
+    _frames(win, lambda: session.ended[0], max_time=120.0)  # the steering path walked to its end
     arm_at = session.samples
     _frames(win, lambda: session.samples > arm_at + 20)  # the arm goes on after the walk
     ed.handle_source.close()
@@ -431,7 +433,7 @@ def test_moving_a_layer_in_the_window_rebinds_the_walking_session_in_the_new_ord
     click(win, "Move up")  # the arm layer now lowest; the walking body composed over it
     assert lr.names == ["arm", "body"]
     _frames(win, lambda: [b.layer for b in session.bindings] == ["arm", "body"])
-    _frames(win, lambda: session.ended[0], max_time=40.0)
+    _frames(win, lambda: session.ended[0], max_time=120.0)
     ed.handle_source.close()
     win.frame(1 / 60)
     # The same walker walks on in its new place, and the composition follows the new order: the body's
