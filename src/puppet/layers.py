@@ -544,8 +544,7 @@ class LayeredRig:
             n = next(iter(given.values())).root.shape[0] if given else 0
         m = self._m
         if out is None:
-            root = np.repeat(self._rest.root[None], n, axis=0)
-            rot = np.empty((n, m, 3, 3))
+            root, rot = np.empty((n, 3)), np.empty((n, m, 3, 3))
         else:
             root, rot = out.root, out.rotations
             for arr, shape in ((root, (n, 3)), (rot, (n, m, 3, 3))):
@@ -553,19 +552,13 @@ class LayeredRig:
                         and arr.flags.c_contiguous and arr.flags.writeable):
                     raise ValueError(f"out: must be a Pose of {n} poses of {m} joints in writeable C-contiguous "
                                      "float64 arrays")
-            root[...] = self._rest.root
-        # Only the joints no override layer writes first start from rest (a take's rotations
-        # are tens of megabytes: filling them all with rest and overwriting most cost more
-        # than the composition).
-        for a, b, _k in _runs(self._starts_at_rest([x for x in layers if x.name in given or len(x.rig)])):
-            rot[:, a:b] = self._rest.rotations[a:b]
+        results = []
         at = 0
         for layer in layers:
             rig = layer.rig
-            idx = rig.mask_indices
             if layer.name in given:
                 pose = given[layer.name]
-                self._compose_into(layer, pose.root, pose.rotations[:, idx], root, rot)
+                results.append((layer, pose.root, pose.rotations[:, rig.mask_indices]))
                 continue
             x = xs[at]
             at += 1
@@ -573,10 +566,26 @@ class LayeredRig:
                 continue
             # The masked joints only: no full pose per layer.
             mine = None if work is None else (work.array((layer.name, "root"), (n, 3)),
-                                              work.array((layer.name, "rotations"), (n, len(idx), 3, 3)))
-            r, sub = rig.masked_poses_at(x, out=mine)
-            self._compose_into(layer, r, sub, root, rot)
+                                              work.array((layer.name, "rotations"), (n, len(rig.mask_indices), 3, 3)))
+            results.append((layer, *rig.masked_poses_at(x, out=mine)))
+        self._compose_batch(results, root, rot)
         return Pose(root, rot, copy=False) if out is None else out  # made here, tens of megabytes for a take
+
+    def _compose_batch(self, results: list[tuple[Layer, np.ndarray, np.ndarray]], root: np.ndarray,
+                       rot: np.ndarray) -> None:
+        """A batch's poses into ``root`` (N, 3) and ``rot`` (N, m, 3, 3) from its layers' own, bottom layer first.
+
+        ``results``: (layer, root (N, 3), its masked joints' rotations (N, k, 3, 3)) of every
+        layer that contributes.
+        """
+        root[...] = self._rest.root
+        # Only the joints no override layer writes first start from rest (a take's rotations
+        # are tens of megabytes: filling them all with rest and overwriting most cost more
+        # than the composition).
+        for a, b, _k in _runs(self._starts_at_rest([x for x, _r, _sub in results])):
+            rot[:, a:b] = self._rest.rotations[a:b]
+        for layer, r, sub in results:
+            self._compose_into(layer, r, sub, root, rot)
 
     def _starts_at_rest(self, writers: list[Layer]) -> np.ndarray:
         """Joints (ascending) that a batch composed of ``writers`` (in order) must fill with rest first.

@@ -191,8 +191,10 @@ def test_render_benchmark_section_reports_frame_times():
                   "skinned_draw_ms", "skinned_vs_box", "skinned_double_sided_vs_box", "skinned_cpu_ms",
                   "skinned_vs_box_cpu", "skinned_double_sided_vs_box_cpu", "import_5mb_glb_ms",
                   "take_view_plain_cpu_ms", "take_view_layered_cpu_ms", "take_view_layered_vs_plain",
-                  "take_view_plain_wall_ms", "take_view_layered_wall_ms"):
+                  "take_view_plain_wall_ms", "take_view_layered_wall_ms", "take_view_layered_sampling_cpu_ms",
+                  "take_view_layered_kernels_cpu_ms", "take_view_layered_angles_cpu_ms"):
         assert res["json"][field] > 0
+    assert res["json"]["take_view_layered_composing_cpu_ms"] >= 0
 
 
 def test_frames_of_a_handle_path_match_single_renders(flat):

@@ -180,6 +180,7 @@ def take_view_cost(samples: int = 72_000, rounds: int = 5) -> dict:
     length, each device a third of a sample after the last
     (:meth:`~puppet.viewer.take_view.TakeView.update_take`, the exporters' evaluation).
     Each redraw is the batch, the true rotations, the angles and the ghosts.
+    ``layered_parts``: that redraw's parts measured apart (:func:`_layered_parts`).
     """
     from ..takes import Take
     from ..takes.layered import Track
@@ -213,7 +214,48 @@ def take_view_cost(samples: int = 72_000, rounds: int = 5) -> dict:
         wall["layered"].append(layered.seconds)
     return {"samples": samples, "plain": float(np.median(cpu["plain"])),
             "layered": float(np.median(cpu["layered"])), "layered_samples": layered.samples,
-            "plain_wall": float(np.median(wall["plain"])), "layered_wall": float(np.median(wall["layered"]))}
+            "plain_wall": float(np.median(wall["plain"])), "layered_wall": float(np.median(wall["layered"])),
+            "layered_parts": _layered_parts(lr, take, layered.rate, rounds)}
+
+
+def _layered_parts(lr, take, rate: float, rounds: int) -> dict[str, float]:
+    """Where a three-layer redraw's CPU time goes (seconds, every thread, medians of ``rounds``), each part apart.
+
+    ``sampling``: the tracks at the frames; ``kernels``: every layer's batch (its masked
+    joints); ``composing``: laying the layers' rows into the take's poses (the
+    exporters' composition, :meth:`puppet.layers.LayeredRig.poses_at`); ``angles``: the
+    true rotations' angles of every frame (what the curves show). Into arrays made once,
+    as a redraw's are.
+    """
+    from ..engine.skeleton import Pose
+
+    times = take.frame_times(rate)
+    n, m = len(times), len(lr.skeleton)
+    by_name = {tr.layer: tr for tr in take.tracks}
+    hs = np.empty((len(lr.names), n, 3))
+    layers = [x for x in lr.active() if len(x.rig)]
+    mine = [(np.empty((n, 3)), np.empty((n, len(x.rig.mask_indices), 3, 3))) for x in layers]
+    root, rot = np.empty((n, 3)), np.empty((n, m, 3, 3))
+    results = [(x, *o) for x, o in zip(layers, mine)]
+    parts: dict[str, list[float]] = {"sampling": [], "kernels": [], "composing": [], "angles": []}
+
+    def sample() -> None:
+        for i, name in enumerate(lr.names):
+            by_name[name].sample_at(times, out=hs[i])
+
+    def kernels() -> None:
+        for x, o in zip(layers, mine):
+            x.rig.masked_poses_at(hs[lr.names.index(x.name)], out=o)
+
+    steps = {"sampling": sample, "kernels": kernels, "composing": lambda: lr._compose_batch(results, root, rot),
+             "angles": lambda: Pose(root, rot, copy=False).exact_angles()}
+    for i in range(-1, rounds):  # the first round warms up (page faults of the arrays, the kernels)
+        for name, fn in steps.items():
+            c = time.process_time()
+            fn()
+            if i >= 0:
+                parts[name].append(time.process_time() - c)
+    return {k: float(np.median(v)) for k, v in parts.items()}
 
 
 def _take_view(out: dict, quick: bool) -> list:
@@ -225,11 +267,15 @@ def _take_view(out: dict, quick: bool) -> list:
     out["take_view_layered_vs_plain"] = round(cost["layered"] / cost["plain"], 3)
     out["take_view_plain_wall_ms"] = round(cost["plain_wall"] * 1000, 1)
     out["take_view_layered_wall_ms"] = round(cost["layered_wall"] * 1000, 1)
+    parts = cost["layered_parts"]
+    for k, v in parts.items():
+        out[f"take_view_layered_{k}_cpu_ms"] = round(v * 1000, 1)
     return [[f"whole-take view redraw, {n:,} samples, plain rig", f"{cost['plain'] * 1000:.0f} ms",
              f"CPU time, every thread, after a key moved (wall {cost['plain_wall'] * 1000:.0f} ms; target < 100 ms)"],
             [f"  the same length, three layers ({cost['layered_samples']:,} frames)",
              f"{cost['layered'] * 1000:.0f} ms", f"{cost['layered'] / cost['plain']:.2f}× the plain take "
-             f"(wall {cost['layered_wall'] * 1000:.0f} ms)"]]
+             f"(wall {cost['layered_wall'] * 1000:.0f} ms; measured apart, sampling / layers' kernels / composing / "
+             "angles " + " / ".join(f"{v * 1000:.0f}" for v in parts.values()) + " ms)"]]
 
 
 if __name__ == "__main__":  # pragma: no cover
