@@ -79,6 +79,8 @@ def test_redraws_into_the_same_arrays_equal_fresh_views_and_leave_earlier_result
     assert np.abs(shown[1][0] - shown[0][0]).max() > 1.0
     # The whole take's poses went into the same arrays each time.
     assert view._scratch.nbytes >= len(path) * len(wave.skeleton) * 9 * 8
+    view.clear()  # nothing shown: the arrays go
+    assert view._scratch.nbytes == 0
 
 
 def test_no_keys_or_no_path_means_nothing_to_show(path):

@@ -275,7 +275,8 @@ def angle_curves(take, rig=None, fps: float = 30, progress=None):
     """
     def curves(r, prog):
         poses = _poses(take, r, fps if len(take) >= 2 else None, prog)
-        return np.degrees(poses.exact_angles())  # the take view's curves, bit for bit
+        angles = poses.exact_angles()
+        return np.degrees(angles, out=angles)  # the take view's curves, bit for bit
 
     if len(take) >= 2:
         ft = take.frame_times(fps) - take.times[0]

@@ -198,9 +198,9 @@ class TakeView:
     def close(self) -> None:
         """Stop the background thread (the evaluation running ends at its next stage) and join it."""
         worker, self._worker = self._worker, None
+        self._scratch = Scratch()  # the take's arrays go; the next evaluations get their own
         if worker is not None:
             worker.close()
-            self._scratch = Scratch()  # the next evaluations' own, whatever the thread still held
             if self.updating:
                 self._wanted = None  # its result will not come: the next update evaluates it again, at once
 
@@ -279,6 +279,7 @@ class TakeView:
 
     def clear(self) -> None:
         self.angles = self.before = self.ghosts = self.at = self.before_at = None
+        self._scratch = Scratch()  # nothing to evaluate: its arrays go (an evaluation still running keeps its own)
         self.total = 0
         self.frames = np.zeros(0, dtype=np.int64)
         self.distorted = ()
