@@ -77,6 +77,7 @@ class _Recording:
         self.reported_error: str | None = None
         self.foot: str | None = None  # walking: the stance foot last written (None: none yet)
         self.last_hold = 0.0  # host time of the last held sample
+        self.raw: list = []  # this step's raw chunks, for the device log once the frame has been handed on
 
 
 class TakeRecorder(Listener):
@@ -206,9 +207,20 @@ class TakeRecorder(Listener):
         self.stop_recording()
 
     def on_raw(self, chunk) -> None:
+        # Kept until the step's frame has been handed on (on_step): queueing a chunk wakes the
+        # log's thread, which then competes for the interpreter with the sample it came with
+        # (parse, pose, the live output's datagrams). The log gets it well under a millisecond later.
         rec = self._recording
         if rec is not None and rec.devlog is not None:
-            rec.devlog.write(chunk)
+            rec.raw.append(chunk)
+
+    @staticmethod
+    def _log_raw(rec: _Recording) -> None:
+        """Hand the chunks of the step to the device log, in the order they came."""
+        if rec.raw and rec.devlog is not None:
+            chunks, rec.raw = rec.raw, []
+            for chunk in chunks:
+                rec.devlog.write(chunk)
 
     def on_frame(self, frame: Frame) -> None:
         rec = self._recording
@@ -263,6 +275,7 @@ class TakeRecorder(Listener):
         rec = self._recording
         if rec is None:
             return
+        self._log_raw(rec)
         notify = self.session.notify
         if rec.devlog is not None and rec.devlog.error is not None and rec.devlog_error is None:
             # The take matters more than its raw log: the log stops, the take goes on.
@@ -277,6 +290,7 @@ class TakeRecorder(Listener):
     def _close_devlog(self, rec: _Recording) -> None:
         if rec.devlog is None:
             return
+        self._log_raw(rec)
         log, rec.devlog = rec.devlog, None
         try:
             log.close()
