@@ -1499,6 +1499,11 @@ def direct(name: str) -> Callable[..., int]:
     return fn
 
 
+def loaded(name: str) -> Callable[..., int] | None:
+    """:func:`direct` ``(name)`` if this process has loaded it already, else None."""
+    return _direct.get(name)
+
+
 def flags(ints: Ints) -> NDArray[np.bool_]:
     """Per-joint convergence flags (m,) left by the last single-pose call on this buffer."""
     m = int(ints[3])

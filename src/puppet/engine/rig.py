@@ -21,12 +21,11 @@ import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import atomic
 from ..errors import FileFormatError
 from ..jsonfile import read_json
 from ..schema import (
@@ -531,10 +530,32 @@ class Rig:
                                      sk.offsets[idx].ravel()])
             buffer = _kernels.pack_model(ints, floats)
             self._pack = _kernels.model_parts(buffer)
-            self._query = (self.revision, buffer, _kernels.direct("pose_one"), _kernels.direct("world_one"),
+            self._query = (self.revision, buffer, self._compiled(2, "pose_one"), self._compiled(3, "world_one"),
                            3 + 9 * m, (len(sk), 4, 4), self._ik_index is not None or self._mask is not None)
             self._pack_revision = self.revision
         return self._pack
+
+    def _compiled(self, slot: int, name: str) -> Callable[..., int]:
+        """``_kernels.direct(name)`` for slot ``slot`` of the query tuple, or, until some rig
+        has called it, a stand-in that loads it at its first call and puts it in the slot.
+
+        Loading one compiled single query from the JIT cache takes ~10 ms of a fresh
+        process; a process that only asks ``world_at`` (a live loop, the start-up
+        benchmark) then never loads ``pose_one``, nor one that only asks ``pose_at``
+        ``world_one``.
+        """
+        fn = _kernels.loaded(name)
+        if fn is not None:
+            return fn
+
+        def load_and_call(x: np.ndarray, buf: np.ndarray, out: np.ndarray) -> int:
+            compiled = _kernels.direct(name)
+            q = self._query
+            if q[slot] is load_and_call:  # not repacked meanwhile: later calls skip this step
+                self._query = cast(_Query, (*q[:slot], compiled, *q[slot + 1:]))
+            return compiled(x, buf, out)
+
+        return load_and_call
 
     def _query_now(self) -> _Query:
         """(revision, model buffer, compiled pose_one, compiled world_one, pose channels,
@@ -834,6 +855,8 @@ class Rig:
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the rig file atomically (a crash mid-save leaves the old file intact)."""
+        from .. import atomic
+
         atomic.write_text(path, json.dumps(self.to_dict(base=Path(path).parent), indent=1) + "\n")
 
     @classmethod
