@@ -20,7 +20,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..devices.demo import demo_config, demo_log
 from ..extras import MissingExtra, missing_extra
 
 DEMO_RIG = "wave"
@@ -76,6 +75,7 @@ def _size(text: str) -> tuple[int, int]:
 
 
 def cmd_demo(args) -> int:
+    from ..devices.demo import demo_log
     from ..errors import PuppetError
 
     if not (args.fps > 0 and args.fps <= 240):
@@ -100,6 +100,7 @@ def cmd_demo(args) -> int:
 
 def _window(log: Path, rig) -> int:
     from .. import devices
+    from ..devices.demo import demo_config
     from ..session import LiveSession
     from .live import run_window
 
@@ -116,6 +117,7 @@ def record_demo_take(out_dir: Path, progress=None, rig=None) -> Path:
     """Replay the demo log through the live loop as fast as possible, recording ``demo.take.jsonl``
     (with ``rig``, default the built-in ``wave``)."""
     from .. import devices
+    from ..devices.demo import demo_config, demo_log
     from ..session import LiveSession, check_writable
 
     path = out_dir / "demo.take.jsonl"
