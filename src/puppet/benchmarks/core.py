@@ -163,16 +163,46 @@ def fit_time(m=30, n=64, seed=1, repeat=15) -> float:
     return float(np.median(times))
 
 
-def startup() -> float:
-    """Wall seconds for a fresh process to import puppet and evaluate its first pose (warm cache)."""
-    code = ("import time; t=time.perf_counter(); import puppet; from puppet import rigs; "
-            "r=rigs.load('wave'); r.world_at([0,1.3,0.4]); print(time.perf_counter()-t)")
+#: A fresh process's start: import puppet, load a built-in rig, evaluate its first pose.
+_FIRST_POSE = ("import time; t=time.perf_counter(); import puppet; from puppet import rigs; "
+               "r=rigs.load('wave'); r.world_at([0,1.3,0.4]); print(time.perf_counter()-t)")
+
+
+def startup(runs: int = 3) -> tuple[float, float]:
+    """Wall seconds (medians of ``runs``, taken in turns) for a fresh process to import
+    puppet and evaluate its first pose with a warm JIT cache: (in this environment,
+    with every module's bytecode cached).
+
+    The first process gets this one's environment. Where that sets
+    PYTHONDONTWRITEBYTECODE and puppet is installed editable (its source tree has no
+    ``.pyc``), every puppet module is compiled from source at every start: ~5,000 lines,
+    ~0.07 s on the 2-core EPYC. The second measures what an installed puppet, or any run
+    after the first in a default environment, sees: every module's bytecode read from a
+    cache (a temporary PYTHONPYCACHEPREFIX, filled by one run first; nothing is written
+    beside the sources).
+    """
+    import tempfile
+
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    out = []
-    for _ in range(3):
-        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
-        out.append(float(res.stdout.strip().splitlines()[-1]))
-    return float(np.median(out))
+
+    def first_pose(env: dict[str, str]) -> float:
+        res = subprocess.run([sys.executable, "-c", _FIRST_POSE], capture_output=True, text=True, env=env,
+                             timeout=300)
+        return float(res.stdout.strip().splitlines()[-1])
+
+    with tempfile.TemporaryDirectory() as prefix:
+        cached = {k: v for k, v in env.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        cached["PYTHONPYCACHEPREFIX"] = prefix
+        first_pose(cached)  # fills the bytecode cache (and the JIT cache, if it is cold)
+        times = [(first_pose(env), first_pose(cached)) for _ in range(runs)]
+    return float(np.median([t[0] for t in times])), float(np.median([t[1] for t in times]))
+
+
+def _has_bytecode() -> bool:
+    """Whether puppet's kernel module has a bytecode cache beside it."""
+    import importlib.util
+
+    return os.path.exists(importlib.util.cache_from_source(_kernels.__file__))
 
 
 def cold_compile() -> float:
@@ -268,9 +298,15 @@ def run(quick: bool = False, cold: bool = False) -> dict:
     ]
     js.update(layered_one_rig_us=t1 * 1e6, layered_three_us=t3 * 1e6, layered_ratio=t3 / t1)
 
-    s = startup()
-    rows.append(["start-up: import puppet + first pose, fresh process, warm JIT cache", f"{s:.2f} s", "target ≤ 1 s"])
+    s, sb = startup()
+    compiled = "" if not os.environ.get("PYTHONDONTWRITEBYTECODE") or _has_bytecode() else \
+        " (above: PYTHONDONTWRITEBYTECODE is set and puppet's sources have no .pyc, so every start compiles them)"
+    rows += [
+        ["start-up: import puppet + first pose, fresh process, warm JIT cache", f"{s:.2f} s", "target ≤ 1 s"],
+        ["  the same, every module's bytecode cached, as an installed puppet has" + compiled, f"{sb:.2f} s", ""],
+    ]
     js["startup_s"] = s
+    js["startup_bytecode_s"] = sb
     if cold:
         c = cold_compile()
         rows.append(["  first ever run (empty JIT cache: compiles once, then cached)", f"{c:.1f} s", ""])
