@@ -17,6 +17,7 @@ a rig with layers is version 2 (:mod:`puppet.layers`).
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -815,7 +816,8 @@ class Rig:
     def _check_position(position: ArrayLike) -> np.ndarray:
         """:func:`_vec3` plus the finiteness check the kernels otherwise do themselves."""
         x = _vec3(position)
-        if not np.isfinite(x).all():
+        a, b, c = x.tolist()  # three floats: math.isfinite is cheaper than a ufunc on a live loop's path
+        if not (math.isfinite(a) and math.isfinite(b) and math.isfinite(c)):
             raise ValueError(f"position: must be finite, got {x.tolist()}")
         return x
 
