@@ -74,7 +74,7 @@ def _frames(window, until, max_time=60.0):
     while not until() and time.monotonic() < deadline:
         window.frame(1 / 60)
         time.sleep(0.005)
-    assert until(), "timed out"
+    assert until(), f"timed out; the window says {window.editor.status!r}"
 
 
 def test_two_stations_drive_two_handles_in_the_window(sims, windows, tmp_path):
@@ -117,7 +117,10 @@ def test_two_stations_drive_two_handles_in_the_window(sims, windows, tmp_path):
 def test_a_layer_added_in_the_window_is_bound_to_the_device(sims, windows):
     from puppet.session.layered_view import open_window
 
-    sim = sims(stations=(1, 2), limit=4000)
+    # The simulator must outlast the test: once it stops, a later notice can replace the status
+    # line this test reads (4,000 records are 17 s at 120 Hz with two stations; a loaded CI
+    # machine once took longer than that to get here, and the status never showed the reason).
+    sim = sims(stations=(1, 2), limit=100000)
     session = LayeredSession([devices.open(f"tracker:fastrak:{sim.path}")], _blue_arm(), TRACKER_CONFIG)
     win = windows(open_window(session, size=SIZE, samples=0, visible=False), session)
     ed = win.editor
