@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import abc
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..engine.skeleton import Pose
 from ..errors import PuppetError
-from ..walk import Walker
 from .listener import TakeSample
+
+if TYPE_CHECKING:
+    from ..walk import Walker
 
 
 class Driver(abc.ABC):
