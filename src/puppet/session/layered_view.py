@@ -393,10 +393,10 @@ def open_window(session: LayeredSession, on_message=None, title: str = "puppet l
                                                         if playback.recordable(x.name)}
     playback.preroll = float(preroll)
 
-    def message(text: str) -> None:
+    def message(text: str) -> None:  # on the reader thread, or the window's
         if on_message is not None:
             on_message(text)
-        editor.status = text
+        editor.notify(text)
 
     session.on_message = message
     if send is not None:

@@ -23,6 +23,7 @@ Extension points for live capture
 
 from __future__ import annotations
 
+import queue
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -138,6 +139,7 @@ class Editor(LayerEditing):
         self.send = None
         #: Recording in passes (a layered live session's playback, :class:`~puppet.viewer.passes.Passes`), or None.
         self.passes: Passes | None = None
+        self._notices: queue.SimpleQueue[str] = queue.SimpleQueue()
         self._load_state(rig, path, handle)
         self.status = "F1 shows the mouse and keyboard shortcuts"
 
@@ -196,6 +198,15 @@ class Editor(LayerEditing):
     def status(self, text: str) -> None:
         self._status = str(text)
         self.status_error = False
+
+    def notify(self, text: str) -> None:
+        """A notice from another thread (a session's reader): the status line at the next frame.
+
+        Shown by :meth:`update` on the window's thread, so it comes after whatever the
+        change that caused it said (a layer bound to a station the device lacks: first
+        "driven by", then why it holds).
+        """
+        self._notices.put(str(text))
 
     def fail(self, text: str) -> None:
         """Report something the user asked for that could not be done."""
@@ -296,6 +307,8 @@ class Editor(LayerEditing):
 
     def update(self, dt: float) -> None:
         """Per frame: poll the handle source, feed the recorder, follow playback."""
+        while not self._notices.empty():
+            self.status = self._notices.get_nowait()
         if self._source is not None and self.playback.state not in ("playing", "paused"):
             try:
                 p = self._source.poll()
