@@ -384,7 +384,7 @@ class Pose:
         from . import _kernels
 
         rot = np.array(self.rotations, dtype=np.float64, order="C")  # a copy, polished in place
-        _kernels.polish_many(rot.reshape(-1, 3, 3), rot.shape[-3])
+        _kernels.polish_many(rot.reshape(-1, 3, 3), _lane_joints(rot))
         return Pose(self.root.copy(), rot, copy=False)
 
     def exact_angles(self) -> np.ndarray:
@@ -401,7 +401,7 @@ class Pose:
             rot = rot.copy()
         flat = rot.reshape(-1, 3, 3)
         cos = np.empty(flat.shape[0])
-        _kernels.polish_many(flat, rot.shape[-3], cos, keep=False)
+        _kernels.polish_many(flat, _lane_joints(rot), cos, keep=False)
         angles: np.ndarray = np.arccos(cos, out=cos)  # angle_of's last step (numpy's arccos, as there)
         return angles.reshape(rot.shape[:-2])
 
@@ -414,3 +414,14 @@ class Pose:
             np.allclose(self.root, other.root, atol=atol, rtol=0)
             and np.allclose(self.rotations, other.rotations, atol=atol, rtol=0)
         )
+
+
+def _lane_joints(rotations: np.ndarray) -> int:
+    """How :func:`puppet.engine._kernels.polish_many` should share its lanes for ``rotations``.
+
+    A batch (N, m, 3, 3): the same joint of consecutive poses (close matrices, nearly the
+    same number of steps). One pose (m, 3, 3): its m joints side by side, not each joint
+    alone in lanes that repeat it. Every matrix is polished alone either way, so the
+    result is the same bit for bit; one pose is then about 8 times less work.
+    """
+    return rotations.shape[-3] if rotations.ndim == 4 else 1
