@@ -11,8 +11,11 @@ thread. The stages are timed by stopping the batch after each one
   it cannot quite get there);
 - orthonormalization: its square roots and divisions (3 √ + 4 ÷ per matrix to start,
   6 + 6 per step, the lanes of a block stepping together) at the per-lane rate a probe
-  of independent vector ``1/sqrt`` reaches — the divider is the bottleneck, the rest
-  of the arithmetic hides behind it;
+  of independent vector ``1/sqrt`` reaches. A lower bound, not reached: the rest of the
+  arithmetic does not wholly hide behind the divider (on Zen 3 the divider issues on FP
+  pipe 1, which the multiplies share; llvm-mca puts a step at 1.6–1.7× its divider work),
+  and more independent chains in flight than a joint's two groups did not help (README,
+  "More chains in flight");
 - forward kinematics: writing the 16·m floats of each pose at the rate ``ndarray.fill``
   writes a buffer of the same size.
 
