@@ -64,6 +64,18 @@ def interpolate(t: np.ndarray, values: np.ndarray, times: ArrayLike, hold: np.nd
 
 
 @kernel()
+def _bisect(t: np.ndarray, x: float, lo: int, hi: int) -> int:  # pragma: no cover - compiled
+    """The last ``i`` in [lo, hi) with ``t[i] <= x``, given t[lo] <= x < t[hi] (lo −1 / hi n: past the ends)."""
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if t[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@kernel()
 def _interpolate(t: np.ndarray, values: np.ndarray, times: np.ndarray, hold: np.ndarray,
                  out: np.ndarray) -> None:  # pragma: no cover - compiled
     n = t.shape[0]
@@ -79,24 +91,10 @@ def _interpolate(t: np.ndarray, values: np.ndarray, times: np.ndarray, hold: np.
             while lo + step < n and t[lo + step] <= x:
                 lo += step
                 step *= 2
-            hi = min(lo + step, n)
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                if t[mid] <= x:
-                    lo = mid
-                else:
-                    hi = mid
-            j = lo
+            j = _bisect(t, x, lo, min(lo + step, n))
         else:
-            # Before the last time's sample: bisect below it (t[lo] <= x < t[hi], lo = -1: before the first).
-            lo, hi = -1, j
-            while hi - lo > 1:
-                mid = (lo + hi) // 2
-                if t[mid] <= x:
-                    lo = mid
-                else:
-                    hi = mid
-            j = max(lo, 0)
+            # Before the last time's sample: bisect below it (lo = -1: before the first).
+            j = max(_bisect(t, x, -1, j), 0)
         k = min(j + 1, n - 1)
         span = t[k] - t[j]
         w = (x - t[j]) / span if span > 0 else 0.0
