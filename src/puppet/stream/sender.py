@@ -130,16 +130,6 @@ class Stream:
         """Whether the encoder needs the pose's world transforms (VMC; OSC with world joints)."""
         return self.target.scheme == "vmc" or self.target.joints == "world"
 
-    def frame(self, t: float, handle, pose, weights=None, layers=None, world=None) -> bool:
-        """Send one frame (if due); True when a datagram went out.
-
-        ``layers``: see :meth:`StreamOutput.frame`; ``world``: the pose's world transforms
-        (m, 4, 4) if already computed (one FK per frame serves every target).
-        """
-        if not self.offer(t):
-            return False
-        return self.send(t, handle, pose, weights, layers, world)
-
     def offer(self, t: float) -> bool:
         """A frame at time ``t`` s is offered: whether it is due (the first frame starts the stream clock)."""
         if self._t0 is None:
@@ -147,7 +137,11 @@ class Stream:
         return self.due(t)
 
     def send(self, t: float, handle, pose, weights=None, layers=None, world=None) -> bool:
-        """Encode and send a frame that is due (see :meth:`frame`); True when its datagram went out."""
+        """Encode and send a frame :meth:`offer` found due; True when its datagram went out.
+
+        ``layers``: see :meth:`StreamOutput.frame`; ``world``: the pose's world transforms
+        (m, 4, 4) if already computed (one FK per frame serves every target).
+        """
         encoder = self.encoder
         assert self._t0 is not None, "offer() starts the stream clock"
         if isinstance(encoder, VmcEncoder):
