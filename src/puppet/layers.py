@@ -53,6 +53,7 @@ import numpy as np
 from . import atomic
 from .engine import _kernels
 from .engine.rig import FORMAT, Rig
+from .engine.scratch import fits
 from .engine.skeleton import Pose, Skeleton
 from .errors import FileFormatError, PuppetError
 from .jsonfile import read_json
@@ -548,8 +549,7 @@ class LayeredRig:
         else:
             root, rot = out.root, out.rotations
             for arr, shape in ((root, (n, 3)), (rot, (n, m, 3, 3))):
-                if not (type(arr) is np.ndarray and arr.dtype == np.float64 and arr.shape == shape
-                        and arr.flags.c_contiguous and arr.flags.writeable):
+                if not fits(arr, shape):
                     raise ValueError(f"out: must be a Pose of {n} poses of {m} joints in writeable C-contiguous "
                                      "float64 arrays")
         results = []

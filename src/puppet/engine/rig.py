@@ -48,6 +48,7 @@ from ..schema import (
 )
 from . import _kernels, rbf
 from .rotation import METHODS, _method_code
+from .scratch import fits
 from .skeleton import Pose, Skeleton
 
 #: Keys closer than this (metres) are the same key: setting one replaces the other.
@@ -714,8 +715,7 @@ class Rig:
     def _check_out(root: object, rot: object, n: int, k: int) -> None:
         """One line naming ``out`` unless root is (n, 3) and rot (n, k, 3, 3), writeable C-contiguous float64."""
         for a, shape in ((root, (n, 3)), (rot, (n, k, 3, 3))):
-            if not (type(a) is np.ndarray and a.dtype is _F64 and a.shape == shape and a.flags.c_contiguous
-                    and a.flags.writeable):
+            if not fits(a, shape):
                 raise ValueError(f"out: must be writeable C-contiguous float64 arrays of shapes {(n, 3)} "
                                  f"and {(n, k, 3, 3)}")
 

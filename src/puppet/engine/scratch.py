@@ -20,6 +20,12 @@ import numpy as np
 from .skeleton import Pose
 
 
+def fits(a: object, shape: tuple[int, ...]) -> bool:
+    """Whether ``a`` can be filled as an ``out=`` array of ``shape``: a writeable C-contiguous float64 ndarray."""
+    return (type(a) is np.ndarray and a.dtype == np.float64 and a.shape == shape and a.flags.c_contiguous
+            and a.flags.writeable)
+
+
 class Scratch:
     """Arrays by name, made when first asked for (or when the shape asked for changes), then reused.
 
