@@ -63,9 +63,9 @@ class RBFModel:
     def __call__(self, x: ArrayLike) -> np.ndarray:
         """Raw channel values (N, k) at handle positions x (N, 3) (or (k,) for (3,))."""
         if type(x) is np.ndarray and x.shape == (3,) and x.dtype == np.float64 and x.flags.c_contiguous:
-            # One handle (a live loop's key weights): straight to the compiled loop.
-            one: np.ndarray = _kernels._interpolate_serial(x.reshape(1, 3), self.centers, self.mu, self.dirs,
-                                                           self.coef, self.kernel)[0]
+            # One handle (a live loop's key weights): no conversions, straight to the kernel.
+            one: np.ndarray = _kernels.interpolate_many(x.reshape(1, 3), self.centers, self.mu, self.dirs,
+                                                        self.coef, self.kernel)[0]
             return one
         xs = np.asarray(x, dtype=np.float64)
         single = xs.ndim == 1
